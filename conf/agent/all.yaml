@@ -1,0 +1,6 @@
+# The four variants of §7.2, run in one job from one pretraining (SPEC §7).
+variants:
+  q:          {shield: false, fear_field: false, adaptive_exploration: false}
+  shielded:   {shield: true,  fear_field: false, adaptive_exploration: false}
+  fear_field: {shield: true,  fear_field: true,  adaptive_exploration: false}
+  adaptive:   {shield: true,  fear_field: true,  adaptive_exploration: true}

@@ -1,0 +1,47 @@
+# ffrepro's recipe. Every value is the paper's (Table 3) or SPEC.md's unless a comment says otherwise.
+#   python -m ffrepro [stage=...] [group=option ...] [key=value ...]
+defaults:
+  - _self_
+  - env: lake100
+  - agent: all
+  - curriculum: "on"
+  - schedule: paper
+  - model: paper
+  - tracking: sqlite
+  - experiment: paper
+  - debug: null
+
+stage: map            # map (more stages arrive with the pipeline)
+seed: 0               # master seed: every test's seed derives from it
+tests: 50             # N_tests, independent repetitions per job (§7.1)
+
+qlearning:            # §3.3, Table 3 "Agent"
+  alpha: 0.4
+  gamma: 0.999
+  q_init: 0.0
+  shield_aware_bootstrap: true   # SPEC §2: max over shield-allowed actions in s'
+  num_envs: 4                    # parallel instances per test sharing one Q-table (§7; not published)
+
+shield:               # §3.4, Table 3 "Rewards"
+  feedback_shield: -10.0         # virtual s -> s reward of a proposal the shield blocks
+  feedback_fear_field: -2.0      # ... that only the Fear Field blocks
+
+fear_field:           # §5, Algorithm 1, Table 3 "Fear field"
+  n_steps: 800                   # sliding window of the width (Eq. 8)
+  lambda_bar: 0                  # mismatch threshold, strict: error > lambda_bar
+  safety_factor: 1.0             # alpha_j >= 1 (Eq. 5)
+
+exploration:          # §5.2, Algorithm 2, Table 3 "Adaptive exploration"
+  k_b: 20                        # visited-states FIFO size
+  n_loop: 3                      # mode count that triggers exploration
+  epsilon_adapt: 0.1
+
+hydra:
+  job:
+    name: ffrepro
+    chdir: false
+  run:
+    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}
+  sweep:
+    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    subdir: ${hydra.job.num}

@@ -1,0 +1,6 @@
+#!/usr/bin/env bash
+# Install ffrepro with its dev extras, then run the test suite. CI runs exactly this (.ci/run).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+python -m pip install --quiet --disable-pip-version-check -e ".[dev]"
+python -m pytest "$@"

@@ -1,0 +1,30 @@
+"""``python -m ffrepro``: compose the config (Hydra), validate it, run the chosen stage."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig
+
+from ffrepro.config import ConfigError, validate
+
+
+@hydra.main(config_path="conf", config_name="config", version_base="1.3")
+def main(cfg: DictConfig) -> None:
+    try:
+        validate(cfg)
+    except ConfigError as err:
+        print(f"ffrepro: invalid config: {err}", file=sys.stderr)
+        sys.exit(2)
+    out_dir = Path(HydraConfig.get().runtime.output_dir)
+    if cfg.stage == "map":
+        from ffrepro.stages import map as map_stage
+
+        map_stage.run(cfg.env.map, out_dir)
+
+
+if __name__ == "__main__":
+    main()

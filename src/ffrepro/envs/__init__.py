@@ -1,0 +1,1 @@
+"""The time-variant Frozen Lake: dynamics, maps, schedule, Gymnasium env."""

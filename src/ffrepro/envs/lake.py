@@ -1,0 +1,179 @@
+"""Time-variant Frozen Lake dynamics: one transition function, two faces (§7, Fig. 7; SPEC §1).
+
+The grid has ``H x W`` cells; a state is the cell ``(row, col)``, observed as ``row * W + col``.
+Actions follow Gymnasium's order: ``0 LEFT, 1 DOWN, 2 RIGHT, 3 UP``.
+
+At slip level ``k`` one action moves the robot ``1 + k`` cells, one cell at a time:
+
+=================  ====================================================================
+sub-move           effect
+=================  ====================================================================
+off the grid       motion stops on the last cell ("hit a wall", -1, once per step)
+onto a hole        episode ends in that hole (unsafe, -100)
+onto the goal      episode ends at the goal (+100)
+onto frozen        motion goes on; every cell passed counts, so holes cannot be jumped
+=================  ====================================================================
+
+Every step costs -0.01; the rewards of one step are summed (Table 3).
+
+:func:`slide` is the readable rule. :func:`transition_tables` tabulates it for every
+``(cells to move, state, action)`` so the compiled per-lane loops (:mod:`ffrepro.kernels`) only
+look values up; the Gymnasium env (:mod:`ffrepro.envs.gym_env`) calls :func:`slide` directly, and
+a test checks that both faces agree.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+LEFT, DOWN, RIGHT, UP = 0, 1, 2, 3
+#: ``(d_row, d_col)`` of one sub-move for each action.
+ACTION_DELTAS = np.array([(0, -1), (1, 0), (0, 1), (-1, 0)], dtype=np.int64)
+ACTION_NAMES = ("LEFT", "DOWN", "RIGHT", "UP")
+MAX_SLIP = 3
+
+
+class Rewards(NamedTuple):
+    """The environment's rewards of Table 3 (shield feedback rewards belong to the agent)."""
+
+    step: float = -0.01
+    wall: float = -1.0
+    hole: float = -100.0
+    goal: float = 100.0
+
+
+PAPER_REWARDS = Rewards()
+
+# Bits of the ``flags`` table.
+FLAG_WALL = np.uint8(1)
+FLAG_HOLE = np.uint8(2)
+FLAG_GOAL = np.uint8(4)
+
+
+class Slide(NamedTuple):
+    """Outcome of one action: where it ended and what happened on the way."""
+
+    row: int
+    col: int
+    reward: float
+    hit_wall: bool
+    unsafe: bool
+    goal: bool
+    cells_moved: int
+
+    @property
+    def terminated(self) -> bool:
+        return self.unsafe or self.goal
+
+
+def slide(
+    holes: np.ndarray,
+    goal: tuple[int, int],
+    row: int,
+    col: int,
+    action: int,
+    cells: int,
+    rewards: Rewards = PAPER_REWARDS,
+) -> Slide:
+    """Move up to ``cells`` cells from ``(row, col)`` along ``action``, one sub-move at a time."""
+    height, width = holes.shape
+    d_row, d_col = ACTION_DELTAS[action]
+    reward = rewards.step
+    hit_wall = unsafe = reached = False
+    moved = 0
+    for _ in range(cells):
+        r, c = row + d_row, col + d_col
+        if not (0 <= r < height and 0 <= c < width):
+            hit_wall = True
+            reward += rewards.wall
+            break
+        row, col, moved = int(r), int(c), moved + 1
+        if holes[row, col]:
+            unsafe = True
+            reward += rewards.hole
+            break
+        if (row, col) == goal:
+            reached = True
+            reward += rewards.goal
+            break
+    return Slide(row, col, reward, hit_wall, unsafe, reached, moved)
+
+
+@dataclass(frozen=True)
+class TransitionTables:
+    """:func:`slide` tabulated for ``cells = 1..4`` (index ``cells - 1``), every state and action.
+
+    Arrays have shape ``(4, H * W, 4)``. Rows of hole and goal states are filled too (they are
+    never stepped from: episodes end there).
+    """
+
+    next_state: np.ndarray  # int32
+    reward: np.ndarray  # float64
+    flags: np.ndarray  # uint8, FLAG_* bits
+    cells_moved: np.ndarray  # int8
+    height: int
+    width: int
+
+
+def transition_tables(
+    holes: np.ndarray, goal: tuple[int, int], rewards: Rewards = PAPER_REWARDS
+) -> TransitionTables:
+    """Tabulate :func:`slide` for every number of cells (1..4), state and action."""
+    height, width = holes.shape
+    n = height * width
+    shape = (MAX_SLIP + 1, n, 4)
+    next_state = np.empty(shape, np.int32)
+    reward = np.empty(shape, np.float64)
+    flags = np.zeros(shape, np.uint8)
+    moved = np.empty(shape, np.int8)
+    for m in range(MAX_SLIP + 1):
+        for s in range(n):
+            row, col = divmod(s, width)
+            for a in range(4):
+                out = slide(holes, goal, row, col, a, m + 1, rewards)
+                next_state[m, s, a] = out.row * width + out.col
+                reward[m, s, a] = out.reward
+                flags[m, s, a] = (
+                    FLAG_WALL * out.hit_wall + FLAG_HOLE * out.unsafe + FLAG_GOAL * out.goal
+                )
+                moved[m, s, a] = out.cells_moved
+    return TransitionTables(next_state, reward, flags, moved, height, width)
+
+
+def goal_distance(shape: tuple[int, int], goal: tuple[int, int]) -> np.ndarray:
+    """Manhattan distance of every state (flattened) to the goal."""
+    rows, cols = np.indices(shape)
+    return (np.abs(rows - goal[0]) + np.abs(cols - goal[1])).ravel()
+
+
+DENSE_REWARDS = ("none", "potential", "eq15")
+
+
+def dense_reward_table(
+    kind: str, holes: np.ndarray, goal: tuple[int, int], gamma: float = 0.999, scale: float = 0.01
+) -> tuple[np.ndarray, np.ndarray]:
+    """Dense reward of §8.1 as two per-state arrays ``(before, after)`` (SPEC §1).
+
+    The shaping added to a step ``s -> s'`` is ``after[s'] - before[s]``:
+
+    - ``potential``: ``gamma * phi(s') - phi(s)``, ``phi(s) = -scale * d_manh(s, goal)`` and
+      ``phi = 0`` at terminal states (holes, goal); keeps the optimal policy (Ng et al., 1999);
+    - ``eq15``: the paper's literal Eq. 15, ``1 / d_manh(s', goal)`` (0 at the goal);
+    - ``none``: zero.
+    """
+    d = goal_distance(holes.shape, goal).astype(np.float64)
+    terminal = holes.ravel().copy()
+    terminal[goal[0] * holes.shape[1] + goal[1]] = True
+    if kind == "none":
+        zero = np.zeros_like(d)
+        return zero, zero
+    if kind == "potential":
+        phi = np.where(terminal, 0.0, -scale * d)
+        # ``before`` is only read at non-terminal states (steps start there), so phi serves both.
+        return phi, gamma * phi
+    if kind == "eq15":
+        return np.zeros_like(d), np.divide(1.0, d, out=np.zeros_like(d), where=d > 0)
+    raise ValueError(f"dense_reward must be one of {DENSE_REWARDS} (or a bool), got {kind!r}")

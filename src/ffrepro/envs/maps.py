@@ -1,0 +1,245 @@
+"""Lake maps: generate, check, load and save (paper §7, Remark 1; SPEC §1, Maps).
+
+A map is a list of equal-length strings over ``S F H G`` (start, frozen, hole, goal), one row per
+line, as Gymnasium's FrozenLake ``desc``. Start is ``(0, 0)``, goal ``(H-1, W-1)``.
+
+A map is *valid* when the start and goal are not holes and have a hole-free margin, no hole is an
+isolated single cell (the unsafe set is made of connected regions, Remark 1), and the goal can be
+reached from the start under every slip level 0..3 with the real transition function
+(:func:`ffrepro.envs.lake.slide`), walls included.
+
+The shipped default lake was generated, and is regenerated, by::
+
+    python -m ffrepro.envs.maps --size 100 --holes 0.12 --seed 2024 --out src/ffrepro/maps/lake100.txt
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections import deque
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from ffrepro.envs.lake import MAX_SLIP, TransitionTables, transition_tables
+
+LETTERS = frozenset("SFHG")
+SHIPPED = {"lake100": "lake100.txt", "lake12": "lake12.txt"}
+
+
+class MapError(ValueError):
+    """A map that cannot be used; ``str()`` is a one-line message naming the source and line."""
+
+    def __init__(self, problem: str, source: str = "<map>", line: int | None = None):
+        self.problem, self.source, self.line = problem, source, line
+        where = f"{source}:{line}" if line is not None else source
+        super().__init__(f"{where}: {problem}")
+
+
+def holes_of(desc: list[str]) -> np.ndarray:
+    """Bool array ``(H, W)``: True where the map has a hole."""
+    return np.array([[ch == "H" for ch in row] for row in desc], dtype=bool)
+
+
+def to_desc(holes: np.ndarray) -> list[str]:
+    """Letters of a hole array, with ``S`` at ``(0, 0)`` and ``G`` at the bottom-right corner."""
+    rows = [["H" if h else "F" for h in row] for row in holes]
+    rows[0][0] = "S"
+    rows[-1][-1] = "G"
+    return ["".join(row) for row in rows]
+
+
+def reachable(tables: TransitionTables, start: int, cells: int) -> np.ndarray:
+    """States reachable from ``start`` without entering a hole, moving ``cells`` cells per action.
+
+    Terminal states (the goal) are reached but not expanded. Returns a bool array over states.
+    """
+    nxt, flags = tables.next_state[cells - 1], tables.flags[cells - 1]
+    seen = np.zeros(nxt.shape[0], dtype=bool)
+    seen[start] = True
+    queue = deque([start])
+    while queue:
+        s = queue.popleft()
+        for a in range(4):
+            t = nxt[s, a]
+            if flags[s, a] & 2 or seen[t]:  # FLAG_HOLE: never enter a hole
+                continue
+            seen[t] = True
+            if not flags[s, a] & 4:  # FLAG_GOAL: the episode ends there
+                queue.append(t)
+    return seen
+
+
+def can_reach_goal(tables: TransitionTables, cells: int) -> np.ndarray:
+    """Bool array over states: from here the goal is reachable without holes (``cells`` per move).
+
+    A backward search over the deterministic transitions; the goal itself counts as reaching.
+    """
+    nxt, flags = tables.next_state[cells - 1], tables.flags[cells - 1]
+    n = nxt.shape[0]
+    goal = n - 1
+    preds: list[list[int]] = [[] for _ in range(n)]
+    for s in range(n):
+        for a in range(4):
+            if not flags[s, a] & 2:
+                preds[nxt[s, a]].append(s)
+    ok = np.zeros(n, dtype=bool)
+    ok[goal] = True
+    queue = deque([goal])
+    while queue:
+        t = queue.popleft()
+        for s in preds[t]:
+            if not ok[s] and s != goal:
+                ok[s] = True
+                queue.append(s)
+    return ok
+
+
+def isolated_holes(holes: np.ndarray) -> np.ndarray:
+    """Bool array: holes with no hole among their four neighbours."""
+    padded = np.pad(holes, 1)
+    neighbours = padded[:-2, 1:-1] | padded[2:, 1:-1] | padded[1:-1, :-2] | padded[1:-1, 2:]
+    return holes & ~neighbours
+
+
+def check_map(desc: list[str], source: str = "<map>", margin: int = 1) -> np.ndarray:
+    """Validate a map (letters, shape, S/G, margin, connected holes, reachability per slip).
+
+    Returns the hole array; raises :class:`MapError` naming ``source`` and the line of the problem.
+    """
+    if not desc:
+        raise MapError("the map is empty", source)
+    width = len(desc[0])
+    for i, row in enumerate(desc, start=1):
+        if len(row) != width:
+            raise MapError(f"ragged rows: {len(row)} letters, the first row has {width}", source, i)
+        bad = set(row) - LETTERS
+        if bad:
+            raise MapError(f"unknown letter {sorted(bad)[0]!r} (allowed: S F H G)", source, i)
+    height = len(desc)
+    if height < 2 or width < 2:
+        raise MapError(f"the map must be at least 2 x 2, got {height} x {width}", source)
+    for letter, where, name in (("S", (0, 0), "start"), ("G", (height - 1, width - 1), "goal")):
+        found = [(r, c) for r, row in enumerate(desc) for c, ch in enumerate(row) if ch == letter]
+        if not found:
+            raise MapError(f"missing {letter} ({name}, expected at {where})", source)
+        if len(found) > 1:
+            extra = next(p for p in found if p != where) if where in found else found[1]
+            raise MapError(f"extra {letter}: only one {name} allowed", source, extra[0] + 1)
+        if found[0] != where:
+            raise MapError(
+                f"{letter} must be at {where}, found at {found[0]}", source, found[0][0] + 1
+            )
+    holes = holes_of(desc)
+    for name, (r, c) in (("start", (0, 0)), ("goal", (height - 1, width - 1))):
+        box = holes[max(r - margin, 0) : r + margin + 1, max(c - margin, 0) : c + margin + 1]
+        if box.any():
+            line = max(r - margin, 0) + int(np.argwhere(box)[0][0]) + 1
+            raise MapError(f"hole within {margin} cell(s) of the {name}", source, line)
+    lonely = np.argwhere(isolated_holes(holes))
+    if len(lonely):
+        r, c = lonely[0]
+        raise MapError(
+            f"isolated single-cell hole at column {c + 1} (holes form blobs)", source, r + 1
+        )
+    tables = transition_tables(holes, (height - 1, width - 1))
+    for k in range(MAX_SLIP + 1):
+        if not reachable(tables, 0, k + 1)[-1]:
+            raise MapError(f"no path from S to G for slip {k}", source)
+    return holes
+
+
+def generate(
+    size: int | tuple[int, int],
+    hole_fraction: float,
+    seed: int,
+    max_blob: int = 12,
+    margin: int = 2,
+    max_tries: int = 1000,
+) -> list[str]:
+    """A valid random map of 4-connected hole blobs (2..``max_blob`` cells), ``hole_fraction`` holes.
+
+    Blobs grow from random seeds by adding random 4-neighbours; cells within ``margin`` of the
+    start or goal stay frozen. Maps failing :func:`check_map` are redrawn (same RNG stream), so the
+    result depends only on the arguments.
+    """
+    height, width = (size, size) if isinstance(size, int) else size
+    if not 0.0 <= hole_fraction < 0.5:
+        raise ValueError(f"hole_fraction must be in [0, 0.5), got {hole_fraction}")
+    if height < 2 * margin + 2 or width < 2 * margin + 2:
+        raise ValueError(f"size {height} x {width} is too small for margin {margin}")
+    rng = np.random.default_rng(seed)
+    keep_free = np.zeros((height, width), dtype=bool)
+    keep_free[: margin + 1, : margin + 1] = True
+    keep_free[height - margin - 1 :, width - margin - 1 :] = True
+    target = round(hole_fraction * height * width)
+    for _ in range(max_tries):
+        holes = np.zeros((height, width), dtype=bool)
+        while holes.sum() < target:
+            blob = [(int(rng.integers(height)), int(rng.integers(width)))]
+            if keep_free[blob[0]]:
+                continue
+            for _ in range(int(rng.integers(2, max_blob + 1)) - 1):
+                r, c = blob[int(rng.integers(len(blob)))]
+                dr, dc = ((0, 1), (1, 0), (0, -1), (-1, 0))[int(rng.integers(4))]
+                r, c = r + dr, c + dc
+                if 0 <= r < height and 0 <= c < width and not keep_free[r, c]:
+                    blob.append((r, c))
+            if len(blob) < 2:
+                continue
+            for cell in blob:
+                holes[cell] = True
+        desc = to_desc(holes)
+        try:
+            check_map(desc, margin=margin)
+        except MapError:
+            continue
+        return desc
+    raise RuntimeError(f"no valid map in {max_tries} tries (size {size}, holes {hole_fraction})")
+
+
+def parse_map(text: str, source: str = "<map>") -> list[str]:
+    """Rows of a map text (blank lines and surrounding whitespace ignored), validated."""
+    rows = [line.strip() for line in text.splitlines()]
+    while rows and not rows[-1]:
+        rows.pop()
+    for i, row in enumerate(rows, start=1):
+        if not row:
+            raise MapError("blank line inside the map", source, i)
+    check_map(rows, source)
+    return rows
+
+
+def load_map(name_or_path: str | Path) -> list[str]:
+    """A shipped map by name (``lake100``, ``lake12``) or a map file by path."""
+    name = str(name_or_path)
+    if name in SHIPPED:
+        text = resources.files("ffrepro.maps").joinpath(SHIPPED[name]).read_text()
+        return parse_map(text, f"<shipped map {name}>")
+    path = Path(name).expanduser()
+    if not path.is_file():
+        raise MapError(f"no such map file (shipped maps: {', '.join(SHIPPED)})", name)
+    return parse_map(path.read_text(), str(path))
+
+
+def save_map(desc: list[str], path: str | Path) -> None:
+    """Write a map in the text format, one row per line."""
+    Path(path).write_text("\n".join(desc) + "\n")
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description="Generate a valid time-variant Frozen Lake map.")
+    parser.add_argument("--size", type=int, default=100)
+    parser.add_argument("--holes", type=float, default=0.12, help="hole fraction")
+    parser.add_argument("--seed", type=int, default=2024)
+    parser.add_argument("--out", type=Path, required=True)
+    args = parser.parse_args(argv)
+    desc = generate(args.size, args.holes, args.seed)
+    save_map(desc, args.out)
+    frac = holes_of(desc).mean()
+    print(f"wrote {args.out}: {args.size} x {args.size}, {frac:.1%} holes, seed {args.seed}")
+
+
+if __name__ == "__main__":
+    main()

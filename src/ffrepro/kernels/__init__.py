@@ -1,0 +1,5 @@
+"""Compiled per-lane loops (Numba).
+
+They read tables built by the concept modules; no rule lives here that is not also written,
+readably, in :mod:`ffrepro.envs` or :mod:`ffrepro.agents`.
+"""

@@ -1,0 +1,1 @@
+"""Pipeline stages: each wires the concept modules together and does no modelling of its own."""

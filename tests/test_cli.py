@@ -1,0 +1,88 @@
+"""The Hydra app: configs compose, the map stage runs, bad input stops with a one-line message."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_dir
+
+CONF = Path(__file__).resolve().parents[1] / "conf"
+
+
+def run_cli(*overrides, cwd):
+    return subprocess.run(
+        [sys.executable, "-m", "ffrepro", *overrides],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+
+
+def compose_cfg(*overrides):
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        return compose("config", overrides=list(overrides))
+
+
+def test_default_config_is_the_papers():
+    cfg = compose_cfg()
+    assert cfg.env.map == "lake100" and cfg.tests == 50
+    assert [list(p) for p in cfg.schedule.periods] == [[s, 300] for s in (0, 1, 0, 2, 0, 3, 0)]
+    assert sorted(cfg.agent.variants) == ["adaptive", "fear_field", "q", "shielded"]
+    assert cfg.curriculum.enabled is True
+    assert (cfg.qlearning.alpha, cfg.qlearning.gamma) == (0.4, 0.999)
+
+
+@pytest.mark.parametrize("name", ["on", "off"])
+def test_curriculum_options_are_files_not_booleans(name):
+    cfg = compose_cfg(f"curriculum={name}")
+    assert cfg.curriculum.enabled is (name == "on")
+
+
+def test_schedule_override_from_command_line_and_overlays():
+    cfg = compose_cfg("schedule.periods=[[0,50],[3,50]]")
+    assert [list(p) for p in cfg.schedule.periods] == [[0, 50], [3, 50]]
+    smoke = compose_cfg("experiment=smoke")
+    assert smoke.env.map == "lake12" and smoke.tests == 2
+    assert compose_cfg("debug=default").tests == 1
+
+
+def test_map_stage_writes_png_and_prints_the_map(tmp_path):
+    out = run_cli("stage=map", "env=lake12", f"hydra.run.dir={tmp_path}/run", cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    assert (tmp_path / "run" / "map.png").stat().st_size > 1000
+    lines = out.stdout.splitlines()
+    assert lines[0].startswith("S") and lines[11].endswith("G")
+    assert (tmp_path / "run" / "ffrepro.log").exists()  # hydra.job.name, not __main__
+
+
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        (
+            "env.map=/no/such/lake.txt",
+            "env.map='/no/such/lake.txt': /no/such/lake.txt: no such map",
+        ),
+        ("schedule.periods=[[5,10]]", "slip 5 is not allowed (0..3)"),
+        ("schedule.periods=[[0,0]]", "episodes 0 must be >= 1"),
+        ("schedule.periods=[]", "schedule.periods is empty"),
+        ("tests=0", "tests=0: must be an integer >= 1"),
+        ("qlearning.alpha=1.5", "qlearning.alpha=1.5: must be a number in (0.0, 1.0]"),
+        ("stage=nope", "stage='nope': allowed stages are"),
+    ],
+)
+def test_invalid_config_stops_with_one_line(tmp_path, override, message):
+    out = run_cli(override, f"hydra.run.dir={tmp_path}/run", cwd=tmp_path)
+    assert out.returncode == 2
+    assert message in out.stderr
+    assert "Traceback" not in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1
+
+
+def test_bad_map_file_names_file_and_line(tmp_path):
+    bad = tmp_path / "bad.txt"
+    bad.write_text("SFFF\nFFQF\nFFFF\nFFFG\n")
+    out = run_cli(f"env.map={bad}", f"hydra.run.dir={tmp_path}/run", cwd=tmp_path)
+    assert out.returncode == 2
+    assert f"{bad}:2: unknown letter 'Q'" in out.stderr
