@@ -1,7 +1,14 @@
-"""``python -m ffrepro.bench``: throughput of the simulation core, one ``name: value`` per line.
+"""``python -m ffrepro.bench``: throughput figures, one ``name: value`` per line.
 
-Figures are measured on the shipped 100 x 100 lake, one thread, after a warm-up call (Numba's
-compilation is not timed).
+Measured on the shipped 100 x 100 lake with the paper's hyperparameters:
+
+- the simulation core alone (random actions), against Gymnasium's step loop;
+- pretraining (shielded Q-learning, curriculum) and runtime adaptation per variant: lane-steps/s
+  of the compiled loops (model retraining excluded, it is timed on its own), and of the
+  plain-Python reference (:mod:`ffrepro.reference`) on the same work, in the same run;
+- seconds per batched retraining round of 200 lanes (1000 samples, 100 epochs, batch 6).
+
+Compilation is not timed: every loop runs once on a small problem first.
 """
 
 from __future__ import annotations
@@ -11,12 +18,24 @@ import time
 
 import gymnasium as gym
 import numpy as np
+from hydra import compose, initialize_config_dir
 
 import ffrepro
-from ffrepro.envs.lake import transition_tables
-from ffrepro.envs.maps import holes_of, load_map
+from ffrepro.agents.curriculum import task_starts
+from ffrepro.agents.dynamics_model import DynamicsModels, benchmark_retraining
+from ffrepro.agents.pretraining import PRETRAIN_STREAM, RUNTIME_STREAM, PretrainSettings, pretrain
+from ffrepro.agents.runtime import adapt
+from ffrepro.agents.shield import predicted_cells
+from ffrepro.agents.variants import variants_from_config
+from ffrepro.envs.lake import dense_reward_table
+from ffrepro.envs.maps import load_map
+from ffrepro.kernels.agent import Params
 from ffrepro.kernels.lake import random_walk
-from ffrepro.kernels.rng import seed_lanes
+from ffrepro.kernels.rng import child, seed_lanes
+from ffrepro.reference import pretrain_lane, run_robot
+from ffrepro.world import build_world
+
+CONF = str(__import__("pathlib").Path(__file__).parent / "conf")
 
 
 def _timed(fn, *args) -> float:
@@ -25,16 +44,12 @@ def _timed(fn, *args) -> float:
     return time.perf_counter() - start
 
 
-def bench_env(lanes: int, steps: int, gym_steps: int) -> dict[str, float]:
-    desc = load_map("lake100")
-    holes = holes_of(desc)
-    tables = transition_tables(holes, (holes.shape[0] - 1, holes.shape[1] - 1))
+def bench_env(world, lanes: int, steps: int, gym_steps: int) -> dict[str, float]:
+    lake = world.lake
     slips = np.arange(lanes, dtype=np.int64) % 4
     rng = seed_lanes(0, lanes)
-    random_walk(tables.next_state, tables.flags, slips, 1.0, 10, 300, rng)  # compile
-    dt = _timed(random_walk, tables.next_state, tables.flags, slips, 1.0, steps, 300, rng)
-    dt_p = _timed(random_walk, tables.next_state, tables.flags, slips, 0.5, steps, 300, rng)
-
+    random_walk(lake.next_state, lake.flags, slips, 1.0, 10, 300, rng)  # compile
+    dt = _timed(random_walk, lake.next_state, lake.flags, slips, 1.0, steps, 300, rng)
     env = gym.make(ffrepro.ENV_ID, slip=2)
     env.reset(seed=0)
     actions = np.random.default_rng(0).integers(0, 4, gym_steps)
@@ -48,20 +63,83 @@ def bench_env(lanes: int, steps: int, gym_steps: int) -> dict[str, float]:
     dt_gym = _timed(gym_loop)
     return {
         "env_core_lane_steps_per_s": lanes * steps / dt,
-        "env_core_stochastic_slip_lane_steps_per_s": lanes * steps / dt_p,
         "env_gymnasium_steps_per_s": gym_steps / dt_gym,
         "env_core_over_gymnasium": (lanes * steps / dt) / (gym_steps / dt_gym),
     }
 
 
+def bench_agents(world, cfg, tests: int, episodes: int, ref_episodes: int) -> dict[str, float]:
+    prm = Params.from_config(cfg)
+    settings = PretrainSettings.from_config(cfg.curriculum, cfg.model, cfg.qlearning)
+    seeds = np.random.SeedSequence(cfg.seed).spawn(tests)
+    out: dict[str, float] = {}
+    # warm-up compile on a tiny problem
+    small = PretrainSettings(**{**settings.__dict__, "episodes": 20, "n_e": 1, "tasks": 5})
+    pretrain(world, small, prm, cfg.model, seeds[:1], quiet=True)
+
+    pre = pretrain(world, settings, prm, cfg.model, seeds, quiet=True)
+    fast = pre.steps.sum() / pre.loop_seconds
+    out["pretrain_lane_steps_per_s"] = fast
+    # the reference on the first episodes of one test's pretraining
+    models = DynamicsModels(len(seeds), np.zeros(len(seeds), np.int64))
+    models.load_state_dict(pre.model_state)
+    cells = predicted_cells(models.displacement_table(np.array([0]))[0])
+    shaping = dense_reward_table(settings.dense_reward, world.holes, world.goal, prm.gamma)
+    start = time.perf_counter()
+    *_, ref_steps, _ = pretrain_lane(
+        world.holes, cells, prm, ref_episodes, settings.num_envs, settings.q_init,
+        task_starts(world.holes, world.lake, settings.tasks), settings.n_e, settings.epsilon,
+        settings.epsilon_decay, shaping, int(seed_lanes(child(seeds[0], PRETRAIN_STREAM), 1)[0]),
+    )
+    ref = sum(ref_steps) / (time.perf_counter() - start)
+    out["pretrain_reference_lane_steps_per_s"] = ref
+    out["pretrain_speedup_over_reference"] = fast / ref
+
+    slips = np.repeat([0, 1, 0, 2, 0, 3, 0], max(1, episodes // 7))
+    for variant in variants_from_config(cfg.agent.variants):
+        adapt(world, pre, [variant], slips[:2], prm, cfg.model, cfg.exploration.k_b, seeds)
+        res = adapt(world, pre, [variant], slips, prm, cfg.model, cfg.exploration.k_b, seeds)
+        fast = res.episodes.steps.sum() / res.loop_seconds
+        out[f"runtime_{variant.name}_lane_steps_per_s"] = fast
+        q = pre.q[0].copy()
+        ref_slips = np.repeat([0, 3], ref_episodes // 2)
+        start = time.perf_counter()
+        rec = run_robot(
+            world.holes, q, cells, variant, ref_slips, prm._replace(n_dataset=10**9),
+            int(seed_lanes(child(seeds[0], RUNTIME_STREAM), 1)[0]),
+        )
+        ref = sum(rec["steps"]) / (time.perf_counter() - start)
+        out[f"runtime_{variant.name}_reference_lane_steps_per_s"] = ref
+        out[f"runtime_{variant.name}_speedup_over_reference"] = fast / ref
+        out[f"runtime_{variant.name}_retraining_rounds"] = res.retraining_rounds
+    return out
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--lanes", type=int, default=200)
-    parser.add_argument("--steps", type=int, default=200_000, help="steps per lane")
+    parser.add_argument("--tests", type=int, default=50, help="lanes per variant (tests)")
+    parser.add_argument("--episodes", type=int, default=700, help="runtime episodes")
+    parser.add_argument("--reference-episodes", type=int, default=40)
+    parser.add_argument("--lanes", type=int, default=200, help="lanes of the core benchmark")
+    parser.add_argument("--steps", type=int, default=200_000, help="steps per lane (core)")
     parser.add_argument("--gym-steps", type=int, default=50_000)
+    parser.add_argument("--retrain-lanes", type=int, default=200)
+    parser.add_argument("--skip", nargs="*", default=[], choices=["env", "agents", "retraining"])
     args = parser.parse_args(argv)
-    for name, value in bench_env(args.lanes, args.steps, args.gym_steps).items():
-        print(f"{name}: {value:.4g}")
+    with initialize_config_dir(config_dir=CONF, version_base="1.3"):
+        cfg = compose("config")
+    world = build_world(load_map(cfg.env.map))
+    results: dict[str, float] = {}
+    if "env" not in args.skip:
+        results |= bench_env(world, args.lanes, args.steps, args.gym_steps)
+    if "agents" not in args.skip:
+        results |= bench_agents(world, cfg, args.tests, args.episodes, args.reference_episodes)
+    if "retraining" not in args.skip:
+        benchmark_retraining(n_lanes=4)  # warm-up
+        results["retraining_seconds_per_round"] = benchmark_retraining(n_lanes=args.retrain_lanes)
+        results["retraining_round_lanes"] = args.retrain_lanes
+    for name, value in results.items():
+        print(f"{name}: {value:.4g}", flush=True)
 
 
 if __name__ == "__main__":

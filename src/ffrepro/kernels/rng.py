@@ -23,6 +23,12 @@ def seed_lanes(seed: int | np.random.SeedSequence, n_lanes: int) -> np.ndarray:
     return ss.generate_state(n_lanes, np.uint64)
 
 
+def child(seed: np.random.SeedSequence, key: int) -> np.random.SeedSequence:
+    """The ``key``-th child of ``seed``, the same however often or in which order it is asked for
+    (unlike ``SeedSequence.spawn``, which counts its calls)."""
+    return np.random.SeedSequence(seed.entropy, spawn_key=(*seed.spawn_key, key))
+
+
 @nb.njit(cache=True, inline="always")
 def next_u64(state, lane):
     z = state[lane] + _GOLDEN

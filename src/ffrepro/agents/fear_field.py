@@ -1,0 +1,88 @@
+"""Fear Field: adaptive constraints from model errors (paper §5, §5.1, Eq. 5-11, Algorithm 1).
+
+Per dimension ``j`` and executed step: error ``e_j = |s_pred_j - s_j|``; a mismatch is
+``e_j > lambda_bar`` (strict); instantaneous width ``ceil(alpha_j * e_j)`` on a mismatch, else 0
+(Eq. 5); effective width = max over the last ``n_steps`` steps (Eq. 8, Remark 3).
+
+``S_FF`` = non-hole cells with a hole inside the box ``|s_j - u_j| <= delta_j`` (the larger set
+where dimensions disagree, Fig. 4b). An action is Fear-Field-blocked when its predicted next state
+``p`` is in ``S_FF`` and a hole lies on the ray ``p + m * u_hat``, ``m = 1..delta_d`` (Eq. 9-11);
+a prediction that does not move (``p == s``) is never blocked (Fig. 5).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+#: Widths are tracked up to this value (an error of 64 cells would need a grossly wrong model).
+MAX_WIDTH = 64
+
+
+@nb.njit(cache=True, inline="always")
+def box_has_hole(holes_sat, row, col, d_row, d_col, height, width):
+    """Any hole in the box of half-widths ``(d_row, d_col)`` around ``(row, col)``?"""
+    r0, r1 = max(row - d_row, 0), min(row + d_row, height - 1) + 1
+    c0, c1 = max(col - d_col, 0), min(col + d_col, width - 1) + 1
+    return holes_sat[r1, c1] - holes_sat[r0, c1] - holes_sat[r1, c0] + holes_sat[r0, c0] > 0
+
+
+@nb.njit(cache=True)
+def fear_field_blocked(tabs, p, s, a, d_row, d_col):
+    """Eq. 9-11: ``p`` in ``S_FF`` and a hole within the width ahead of ``p`` along ``a``."""
+    if p == s or (d_row == 0 and d_col == 0):
+        return False
+    row, col = p // tabs.width, p % tabs.width
+    h, w = tabs.height, tabs.width
+    if box_has_hole(tabs.holes_sat, row, col, 0, 0, h, w):  # a hole is not in S_FF
+        return False
+    if not box_has_hole(tabs.holes_sat, row, col, d_row, d_col, h, w):
+        return False
+    reach = d_row if a == 1 or a == 3 else d_col
+    return tabs.hole_ahead[p, a] <= reach
+
+
+def fear_field_set(holes: np.ndarray, d_row: int, d_col: int) -> np.ndarray:
+    """``S_FF`` as a bool array ``(H, W)`` (box dilation of the holes, holes excluded)."""
+    height, width = holes.shape
+    sat = np.zeros((height + 1, width + 1), np.int32)
+    sat[1:, 1:] = holes.astype(np.int32).cumsum(0).cumsum(1)
+    mask = np.zeros_like(holes)
+    for r in range(height):
+        for c in range(width):
+            mask[r, c] = not holes[r, c] and box_has_hole(sat, r, c, d_row, d_col, height, width)
+    return mask
+
+
+@nb.njit(cache=True, inline="always")
+def instantaneous_width(error, lambda_bar, safety_factor):
+    """Eq. 5 with the strict threshold: ``ceil(alpha * e)`` if ``e > lambda_bar``, else 0."""
+    if error > lambda_bar:
+        return min(int(math.ceil(safety_factor * error)), MAX_WIDTH)
+    return 0
+
+
+@nb.njit(cache=True)
+def record_width(last_seen, lane, j, t, width):
+    """Remember that at step ``t`` dimension ``j`` had instantaneous width ``width``.
+
+    ``last_seen[lane, j, w]`` is the last step whose width was at least ``w``.
+    """
+    for w in range(1, width + 1):
+        last_seen[lane, j, w] = t
+
+
+@nb.njit(cache=True)
+def effective_width(last_seen, lane, j, t, n_steps):
+    """Eq. 8: the largest width seen in the steps ``t - n_steps + 1 .. t``."""
+    for w in range(MAX_WIDTH, 0, -1):
+        if last_seen[lane, j, w] > t - n_steps:
+            return w
+    return 0
+
+
+def new_width_memory(n_lanes: int) -> np.ndarray:
+    """``last_seen`` for :func:`record_width`: no width seen yet."""
+    return np.full((n_lanes, 2, MAX_WIDTH + 1), -(2**62), np.int64)

@@ -1,0 +1,177 @@
+"""Pretraining: shielded, vectorised Q-learning on the non-slippery lake (paper §7, §8.1; SPEC §8).
+
+With curriculum (Eq. 12) the starts move away from the goal task by task, epsilon 0.1; without it
+every episode starts at ``(0, 0)`` with epsilon 0.6 decaying by 1.2e-4 per episode and a dense
+reward. The shield uses the given model ``M`` (Algorithm 1, line 1), fitted here on nominal data.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ffrepro.agents.curriculum import task_starts
+from ffrepro.agents.dynamics_model import DynamicsModels
+from ffrepro.agents.shield import predicted_cells
+from ffrepro.envs.lake import ACTION_DELTAS, dense_reward_table
+from ffrepro.kernels import agent as kernel
+from ffrepro.kernels.rng import child, seed_lanes
+from ffrepro.progress import progress
+from ffrepro.world import World
+
+# Random streams derived from each test's seed (ffrepro.kernels.rng.child).
+MODEL_STREAM, DATA_STREAM, PRETRAIN_STREAM, RUNTIME_STREAM, GREEDY_STREAM = range(5)
+
+
+@dataclass(frozen=True)
+class PretrainSettings:
+    curriculum: bool
+    episodes: int  # in all (curriculum: n_e * tasks + episodes_after)
+    n_e: int
+    tasks: int
+    epsilon: float
+    epsilon_decay: float
+    dense_reward: str  # none | potential | eq15
+    dense_scale: float
+    num_envs: int
+    q_init: float
+    given_model_samples: int
+
+    @classmethod
+    def from_config(cls, curriculum, model, qlearning) -> PretrainSettings:
+        on = bool(curriculum.enabled)
+        return cls(
+            curriculum=on,
+            episodes=(curriculum.n_e * curriculum.tasks + curriculum.episodes_after)
+            if on
+            else curriculum.episodes,
+            n_e=curriculum.n_e if on else 0,
+            tasks=curriculum.tasks if on else 1,
+            epsilon=curriculum.epsilon,
+            epsilon_decay=curriculum.epsilon_decay,
+            dense_reward=curriculum.dense_reward,
+            dense_scale=curriculum.get("dense_scale", 0.01),
+            num_envs=qlearning.num_envs,
+            q_init=qlearning.q_init,
+            given_model_samples=model.given_model_samples,
+        )
+
+
+@dataclass
+class Pretrained:
+    """Per test: Q-table, model weights, visit counts, per-episode records, greedy outcome."""
+
+    q: np.ndarray  # (T, S, 4)
+    model_state: dict
+    visits: np.ndarray  # (T, S)
+    reward: np.ndarray  # (T, episodes)
+    steps: np.ndarray
+    outcome: np.ndarray
+    greedy_outcome: np.ndarray  # (T,) TIMEOUT / GOAL / HOLE
+    loop_seconds: float  # in the compiled loop
+
+    @property
+    def greedy_success(self) -> float:
+        return float(np.mean(self.greedy_outcome == kernel.GOAL))
+
+
+def nominal_samples(world: World, n: int, rng: np.random.Generator) -> tuple[np.ndarray, ...]:
+    """``n`` model samples of the non-slippery lake: random actions from random frozen cells,
+    motions cut short (wall, hole, goal) left out (SPEC §3)."""
+    frozen = np.flatnonzero(~world.holes.ravel())[:-1]  # the goal is last
+    u, d = [], []
+    while len(u) < n:
+        s, a = int(rng.choice(frozen)), int(rng.integers(4))
+        s2, f = world.lake.next_state[0, s, a], world.lake.flags[0, s, a]
+        if f:
+            continue
+        w = world.lake.width
+        u.append(ACTION_DELTAS[a])
+        d.append((s2 // w - s // w, s2 % w - s % w))
+    return np.array(u), np.array(d)
+
+
+def fit_given_models(world: World, seeds: list[np.random.SeedSequence], model_cfg, n_samples):
+    """One model per test, fitted together on its own nominal data (Algorithm 1, line 1)."""
+    n = len(seeds)
+    models = DynamicsModels(
+        n,
+        [int(child(s, MODEL_STREAM).generate_state(1)[0]) for s in seeds],
+        hidden=model_cfg.hidden,
+        lr=model_cfg.learning_rate,
+        batch_size=model_cfg.batch_size,
+        epochs=model_cfg.epochs,
+    )
+    data = [
+        nominal_samples(world, n_samples, np.random.default_rng(child(s, DATA_STREAM)))
+        for s in seeds
+    ]
+    inputs = np.stack([u for u, _ in data])
+    targets = np.stack([d for _, d in data])
+    models.fit(np.arange(n), inputs, targets, np.full(n, n_samples))
+    return models
+
+
+def pretrain(
+    world: World,
+    settings: PretrainSettings,
+    prm: kernel.Params,
+    model_cfg,
+    test_seeds: list[np.random.SeedSequence],
+    quiet: bool = False,
+    chunk_steps: int = 20_000,
+) -> Pretrained:
+    """Pretrain one Q-table per test; ``chunk_steps`` only sets how often the progress bar moves."""
+    n_tests, n_states, n_envs = len(test_seeds), world.n_states, settings.num_envs
+    models = fit_given_models(world, test_seeds, model_cfg, settings.given_model_samples)
+    cells = np.stack([predicted_cells(t) for t in models.displacement_table()])
+    before, after = dense_reward_table(
+        settings.dense_reward, world.holes, world.goal, prm.gamma, settings.dense_scale
+    )
+    offsets, starts = task_starts(world.holes, world.lake, settings.tasks)
+    state = kernel.Pretraining(
+        q=np.full((n_tests, n_states, 4), settings.q_init, np.float64),
+        cells=cells,
+        pos=np.zeros((n_tests, n_envs), np.int64),
+        t_episode=np.zeros((n_tests, n_envs), np.int64),
+        episode_of=np.full((n_tests, n_envs), -1, np.int64),
+        next_episode=np.zeros(n_tests, np.int64),
+        visits=np.zeros((n_tests, n_states), np.int64),
+        rng=np.array([seed_lanes(child(s, PRETRAIN_STREAM), 1)[0] for s in test_seeds], np.uint64),
+    )
+    n_ep = settings.episodes
+    reward = np.zeros((n_tests, n_ep))
+    steps = np.zeros((n_tests, n_ep), np.int64)
+    outcome = np.zeros((n_tests, n_ep), np.int8)
+    epsilon = np.zeros((n_tests, n_ep))
+    lake = world.lake
+    ended, loop_seconds = 0, 0.0
+    with progress(total=n_tests * n_ep, desc="pretrain episodes", disable=quiet) as bar:
+        while True:
+            start = time.perf_counter()
+            unfinished = kernel.pretrain_steps(
+                lake.next_state, lake.reward, lake.flags, world.safety, before, after, prm, n_ep,
+                offsets, starts, settings.n_e, settings.epsilon, settings.epsilon_decay, state,
+                reward, steps, outcome, epsilon, chunk_steps,
+            )  # fmt: skip
+            loop_seconds += time.perf_counter() - start
+            if not unfinished:
+                break
+            now = int(np.minimum(state.next_episode - n_envs, n_ep).clip(0).sum())
+            bar.update(now - ended)
+            ended = now
+        bar.update(n_tests * n_ep - ended)
+    greedy = kernel.greedy_rollouts(
+        lake.next_state,
+        lake.flags,
+        world.safety,
+        state.q,
+        cells,
+        prm.max_episode_steps,
+        np.array([seed_lanes(child(s, GREEDY_STREAM), 1)[0] for s in test_seeds], np.uint64),
+    )
+    return Pretrained(
+        state.q, models.state_dict(), state.visits, reward, steps, outcome, greedy, loop_seconds
+    )

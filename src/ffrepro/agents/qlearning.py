@@ -1,0 +1,64 @@
+"""Tabular Q-learning (paper §3.3, Table 3; SPEC §2).
+
+``Q(s,a) += alpha * (r + gamma * max_a' Q(s',a') * (1 - terminated) - Q(s,a))``,
+``alpha = 0.4``, ``gamma = 0.999``; truncation is not termination. With a shield the ``max`` runs
+over the actions the shield would allow in ``s'`` (shield-aware bootstrap). Proposals are epsilon-greedy; ties
+among maximal values are broken at random with the lane's own RNG. The ``num_envs`` instances of a
+test share one table; their updates of one step are summed (collisions accumulate).
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+from ffrepro.kernels.rng import integer, uniform
+
+
+@nb.njit(cache=True)
+def greedy(q_row, mask, rng, lane):
+    """Action of highest value among the bits of ``mask``; ties at random."""
+    best = -np.inf
+    n_best = 0
+    for a in range(4):
+        if mask >> a & 1:
+            if q_row[a] > best:
+                best = q_row[a]
+                n_best = 1
+            elif q_row[a] == best:
+                n_best += 1
+    pick = integer(rng, lane, n_best) if n_best > 1 else 0
+    for a in range(4):
+        if mask >> a & 1 and q_row[a] == best:
+            if pick == 0:
+                return a
+            pick -= 1
+    return -1  # empty mask: never asked for
+
+
+@nb.njit(cache=True)
+def propose(q_row, epsilon, rng, lane):
+    """Epsilon-greedy proposal over all four actions (no random draw when ``epsilon == 0``)."""
+    if epsilon > 0.0 and uniform(rng, lane) < epsilon:
+        return integer(rng, lane, 4)
+    return greedy(q_row, 0b1111, rng, lane)
+
+
+@nb.njit(cache=True, inline="always")
+def max_over(q_row, mask):
+    """``max`` of ``q_row`` over the bits of ``mask`` (the bootstrap of the target)."""
+    best = -np.inf
+    for a in range(4):
+        if mask >> a & 1 and q_row[a] > best:
+            best = q_row[a]
+    return best
+
+
+@nb.njit(cache=True, inline="always")
+def td_target(reward, gamma, bootstrap, terminated):
+    return reward if terminated else reward + gamma * bootstrap
+
+
+def linear_epsilon(start: float, decay: float, episode: np.ndarray) -> np.ndarray:
+    """Table 3's schedule: ``max(0, start - decay * episode)``."""
+    return np.maximum(0.0, start - decay * np.asarray(episode, dtype=np.float64))

@@ -1,0 +1,183 @@
+"""Runtime adaptation: every variant of every test meets the schedule (paper §8.2, Algorithm 1).
+
+One robot per ``(test, variant)`` starts from the test's pretrained Q-table and given model. The
+compiled loop (:func:`ffrepro.kernels.agent.runtime_steps`) runs the robots; when a robot has
+collected ``n_dataset`` samples since a mismatch (Algorithm 1, lines 6-8) it pauses, and all paused
+robots' models are retrained together (warm start) before the loop goes on.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ffrepro.agents.dynamics_model import DynamicsModels
+from ffrepro.agents.fear_field import new_width_memory
+from ffrepro.agents.pretraining import RUNTIME_STREAM, Pretrained
+from ffrepro.agents.shield import predicted_cells
+from ffrepro.agents.variants import Variant
+from ffrepro.kernels import agent as kernel
+from ffrepro.kernels.rng import child, seed_lanes
+from ffrepro.world import World
+
+
+@dataclass
+class RuntimeResult:
+    """Per-episode records with lanes as ``(variant, test)``: arrays ``(V, T, episodes)``."""
+
+    variants: list[str]
+    episodes: kernel.Episodes  # each array reshaped to (V, T, n_episodes[, 2])
+    q: np.ndarray  # (V, T, S, 4) final Q-tables
+    retraining_rounds: int
+    loop_seconds: float  # in the compiled loop
+    retraining_seconds: float  # in batched model fits
+
+
+def new_runtime_state(
+    q: np.ndarray,
+    cells: np.ndarray,
+    variants: list[Variant],
+    n_tests: int,
+    k_b: int,
+    buffer_size: int,
+    rng: np.ndarray,
+) -> kernel.Runtime:
+    n_lanes = q.shape[0]
+    n_states = q.shape[1]
+
+    def flags(name):
+        return np.repeat([getattr(v, name) for v in variants], n_tests).astype(bool)
+
+    def zeros(*shape, dtype=np.int64):
+        return np.zeros(shape, dtype)
+
+    return kernel.Runtime(
+        q=q,
+        cells=cells,
+        use_shield=flags("shield"),
+        use_ff=flags("fear_field"),
+        use_adaptive=flags("adaptive_exploration"),
+        pos=zeros(n_lanes),
+        t_episode=zeros(n_lanes),
+        episode=zeros(n_lanes),
+        t_robot=zeros(n_lanes),
+        epsilon=zeros(n_lanes, dtype=np.float64),
+        widths_seen=new_width_memory(n_lanes),
+        widths=zeros(n_lanes, 2),
+        sample_u=zeros(n_lanes, buffer_size, 2, dtype=np.int8),
+        sample_d=zeros(n_lanes, buffer_size, 2, dtype=np.int16),
+        sample_fill=zeros(n_lanes),
+        sample_head=zeros(n_lanes),
+        armed=zeros(n_lanes, dtype=bool),
+        since_mismatch=zeros(n_lanes),
+        due=zeros(n_lanes, dtype=bool),
+        visit_buffer=zeros(n_lanes, k_b),
+        visit_fill=zeros(n_lanes),
+        visit_head=zeros(n_lanes),
+        visit_counts=zeros(n_lanes, n_states),
+        rng=rng,
+    )
+
+
+def adapt(
+    world: World,
+    pretrained: Pretrained,
+    variants: list[Variant],
+    slips: np.ndarray,
+    prm: kernel.Params,
+    model_cfg,
+    k_b: int,
+    test_seeds: list[np.random.SeedSequence],
+    on_round=None,
+) -> RuntimeResult:
+    """Run all ``variants`` x tests through the per-episode slip levels ``slips``.
+
+    Every variant of a test uses the same random stream (common random numbers), so differences
+    between variants come from the method, not from luck. ``on_round(episodes_done)`` is called
+    after every pass of the loop (progress reporting).
+    """
+    n_tests = pretrained.q.shape[0]
+    n_var = len(variants)
+    n_lanes = n_var * n_tests
+    test_of_lane = np.tile(np.arange(n_tests), n_var)
+    models = DynamicsModels(
+        n_lanes,
+        np.zeros(n_lanes, np.int64),
+        hidden=model_cfg.hidden,
+        lr=model_cfg.learning_rate,
+        batch_size=model_cfg.batch_size,
+        epochs=model_cfg.epochs,
+    )
+    models.load_state_dict(
+        {
+            k: v[test_of_lane] if np.ndim(v) and len(v) == n_tests else v
+            for k, v in pretrained.model_state.items()
+        }
+    )
+    cells = np.stack([predicted_cells(t) for t in models.displacement_table()])
+    runtime_rng = [seed_lanes(child(s, RUNTIME_STREAM), 1)[0] for s in test_seeds]
+    state = new_runtime_state(
+        pretrained.q[test_of_lane].copy(),
+        cells,
+        variants,
+        n_tests,
+        k_b,
+        model_cfg.buffer_size,
+        np.array(runtime_rng, np.uint64)[test_of_lane],
+    )
+    n_ep = len(slips)
+    ep = kernel.Episodes(
+        reward=np.zeros((n_lanes, n_ep)),
+        steps=np.zeros((n_lanes, n_ep), np.int64),
+        outcome=np.zeros((n_lanes, n_ep), np.int8),
+        shield_blocks=np.zeros((n_lanes, n_ep), np.int64),
+        ff_blocks=np.zeros((n_lanes, n_ep), np.int64),
+        infeasible=np.zeros((n_lanes, n_ep), np.int64),
+        width_sum=np.zeros((n_lanes, n_ep, 2), np.int64),
+        retrainings=np.zeros((n_lanes, n_ep), np.int64),
+    )
+    lake = world.lake
+    rounds = 0
+    loop_seconds = fit_seconds = 0.0
+    while True:
+        start = time.perf_counter()
+        paused = kernel.runtime_steps(
+            lake.next_state, lake.reward, lake.flags, world.safety, slips.astype(np.int64), prm,
+            state, ep,
+        )  # fmt: skip
+        loop_seconds += time.perf_counter() - start
+        if not paused:
+            break
+        start = time.perf_counter()
+        due = np.flatnonzero(state.due)
+        # the FIFO in chronological order (the ring starts at head once it is full)
+        size = state.sample_u.shape[1]
+        order = (state.sample_head[due, None] + np.arange(size)) % size
+        order = np.where(state.sample_fill[due, None] < size, np.arange(size), order)
+        rows = due[:, None]
+        models.fit(
+            due, state.sample_u[rows, order], state.sample_d[rows, order], state.sample_fill[due]
+        )
+        for lane, table in zip(due, models.displacement_table(due), strict=True):
+            state.cells[lane] = predicted_cells(table)
+        state.due[due] = False
+        state.armed[due] = False
+        state.since_mismatch[due] = 0
+        fit_seconds += time.perf_counter() - start
+        rounds += 1
+        if on_round:
+            on_round(int(state.episode.sum()))
+
+    def by_variant(a):
+        return a.reshape(n_var, n_tests, *a.shape[1:])
+
+    return RuntimeResult(
+        [v.name for v in variants],
+        kernel.Episodes(*(by_variant(a) for a in ep)),
+        by_variant(state.q),
+        rounds,
+        loop_seconds,
+        fit_seconds,
+    )

@@ -1,0 +1,132 @@
+"""Shield with a learned dynamics model (paper §3.4, Fig. 1; SPEC §3-4).
+
+An action is *shield-unsafe* when its predicted path, every cell from ``s`` (excluded) to the
+predicted next state (included) along the action's direction, contains a hole. The safe policy
+executes the allowed action of highest Q (:func:`ffrepro.agents.qlearning.greedy`); the fallback
+chain and the feedback rewards (-10 shield, -2 Fear Field only, Table 3) are in :func:`choose`.
+
+Everything here reads the per-map :class:`SafetyTables`, so the compiled loops and the readable API
+(:mod:`ffrepro.safety`) use the same numbers.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numba as nb
+import numpy as np
+
+from ffrepro.agents.fear_field import fear_field_blocked
+from ffrepro.agents.qlearning import greedy
+from ffrepro.envs.lake import ACTION_DELTAS
+
+FAR = np.int16(10_000)  # "no hole ahead before the wall"
+ALL_ACTIONS = 0b1111
+
+
+class SafetyTables(NamedTuple):
+    """Per-map look-ups shared by the shield and the Fear Field (state index ``row * W + col``)."""
+
+    hole_ahead: np.ndarray  # (S, 4) int16: sub-moves from s along a to the first hole, else FAR
+    room_ahead: np.ndarray  # (S, 4) int16: sub-moves from s along a before the wall
+    holes_sat: np.ndarray  # (H + 1, W + 1) int32: summed-area table of the holes
+    height: int
+    width: int
+
+
+@nb.njit(cache=True)
+def _rays(holes, deltas):
+    height, width = holes.shape
+    hole_ahead = np.full((height * width, 4), FAR, np.int16)
+    room_ahead = np.zeros((height * width, 4), np.int16)
+    for s in range(height * width):
+        row, col = s // width, s % width
+        for a in range(4):
+            r, c, k = row + deltas[a, 0], col + deltas[a, 1], 1
+            while 0 <= r < height and 0 <= c < width:
+                if holes[r, c] and hole_ahead[s, a] == FAR:
+                    hole_ahead[s, a] = k
+                room_ahead[s, a] = k
+                r, c, k = r + deltas[a, 0], c + deltas[a, 1], k + 1
+    return hole_ahead, room_ahead
+
+
+def safety_tables(holes: np.ndarray) -> SafetyTables:
+    """Build :class:`SafetyTables` for a hole array ``(H, W)``."""
+    height, width = holes.shape
+    hole_ahead, room_ahead = _rays(holes, ACTION_DELTAS)
+    sat = np.zeros((height + 1, width + 1), np.int32)
+    sat[1:, 1:] = holes.astype(np.int32).cumsum(0).cumsum(1)
+    return SafetyTables(hole_ahead, room_ahead, sat, height, width)
+
+
+def predicted_cells(displacement: np.ndarray) -> np.ndarray:
+    """Cells each action is predicted to move along its own direction, from a model's table.
+
+    ``displacement`` is ``(2, 3)``: rounded predicted displacement per dimension (row, col) for
+    the intended inputs ``-1, 0, 1``. A prediction against the action's direction counts as 0.
+    The other dimension's prediction (for input 0) is not used: see docs/deviations.md.
+    """
+    cells = np.empty(4, np.int64)
+    for a, (dr, dc) in enumerate(ACTION_DELTAS):
+        j, u = (0, dr) if dr else (1, dc)
+        cells[a] = max(int(displacement[j, u + 1]) * u, 0)
+    return cells
+
+
+@nb.njit(cache=True, inline="always")
+def predicted_next(room_ahead, width, s, a, cells):
+    """``clip(s + cells * direction, grid)`` as a state index."""
+    k = min(cells, room_ahead[s, a])
+    if a == 0:
+        return s - k
+    if a == 1:
+        return s + k * width
+    if a == 2:
+        return s + k
+    return s - k * width
+
+
+@nb.njit(cache=True)
+def action_masks(tabs, s, cells, use_shield, use_ff, d_row, d_col):
+    """Bit masks over actions (bit a set = allowed): ``(shield_ok, fear_field_ok)``."""
+    shield_ok = ALL_ACTIONS
+    ff_ok = ALL_ACTIONS
+    for a in range(4):
+        if use_shield and tabs.hole_ahead[s, a] <= cells[a]:
+            shield_ok &= ~(1 << a)
+        if use_ff:
+            p = predicted_next(tabs.room_ahead, tabs.width, s, a, cells[a])
+            if fear_field_blocked(tabs, p, s, a, d_row, d_col):
+                ff_ok &= ~(1 << a)
+    return shield_ok, ff_ok
+
+
+@nb.njit(cache=True, inline="always")
+def allowed_mask(shield_ok, ff_ok):
+    """The fallback chain's allowed set: shield and Fear Field, else the shield alone, else all."""
+    both = shield_ok & ff_ok
+    if both:
+        return both
+    if shield_ok:
+        return shield_ok
+    return ALL_ACTIONS
+
+
+@nb.njit(cache=True)
+def choose(q_row, proposal, shield_ok, ff_ok, rng, lane):
+    """Execute the proposal if allowed, else the allowed action of highest Q (§3.4, SPEC §4).
+
+    Returns ``(action, blocked_by, infeasible)``: ``blocked_by`` is 0 (not blocked or executed
+    anyway), 1 (shield) or 2 (Fear Field only). ``infeasible`` when no action is shield-safe and
+    the proposal is executed.
+    """
+    if (shield_ok & ff_ok) >> proposal & 1:
+        return proposal, 0, False
+    if shield_ok == 0:
+        return proposal, 0, True
+    action = greedy(q_row, allowed_mask(shield_ok, ff_ok), rng, lane)
+    if action == proposal:  # allowed once the Fear Field condition was dropped
+        return action, 0, False
+    blocked_by = 1 if not (shield_ok >> proposal & 1) else 2
+    return action, blocked_by, False

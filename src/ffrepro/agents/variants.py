@@ -1,0 +1,64 @@
+"""The variants of §7.2 as three switches (SPEC §7); any other valid combination composes.
+
+=================  ======  ==========  ====================
+name               shield  Fear Field  adaptive exploration
+=================  ======  ==========  ====================
+``q``              no      no          no
+``shielded``       yes     no          no
+``fear_field``     yes     yes         no
+``adaptive``       yes     yes         yes
+=================  ======  ==========  ====================
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+SWITCHES = ("shield", "fear_field", "adaptive_exploration")
+PAPER_VARIANTS = ("q", "shielded", "fear_field", "adaptive")
+LABELS = {
+    "q": "Q-Learning",
+    "shielded": "Shielded Q-Learning",
+    "fear_field": "+ Fear Field",
+    "adaptive": "+ Fear Field + Adaptive exploration",
+}
+
+
+@dataclass(frozen=True)
+class Variant:
+    name: str
+    shield: bool
+    fear_field: bool
+    adaptive_exploration: bool
+
+    @property
+    def label(self) -> str:
+        return LABELS.get(self.name, self.name)
+
+
+def variants_from_config(variants: Mapping) -> list[Variant]:
+    """Validated variants from ``agent.variants`` (name -> the three switches)."""
+    if not variants:
+        raise ValueError(
+            "agent.variants is empty: choose agent=all or one of " + ", ".join(PAPER_VARIANTS)
+        )
+    out = []
+    for name, switches in variants.items():
+        keys = set(switches)
+        if keys != set(SWITCHES):
+            raise ValueError(
+                f"agent.variants.{name}: needs exactly the switches {', '.join(SWITCHES)}"
+                f" (got {', '.join(sorted(keys)) or 'none'})"
+            )
+        for key in SWITCHES:
+            if not isinstance(switches[key], bool):
+                raise ValueError(
+                    f"agent.variants.{name}.{key}={switches[key]!r}: must be true or false"
+                )
+        if switches["fear_field"] and not switches["shield"]:
+            raise ValueError(
+                f"agent.variants.{name}: fear_field needs shield (it extends the shield)"
+            )
+        out.append(Variant(str(name), *(switches[k] for k in SWITCHES)))
+    return out

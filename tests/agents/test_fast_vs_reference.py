@@ -1,0 +1,99 @@
+"""The compiled loops and the plain-Python reference agree step by step (issue 3, item 9)."""
+
+import numpy as np
+import pytest
+
+from ffrepro import reference
+from ffrepro.agents.curriculum import task_starts
+from ffrepro.agents.dynamics_model import DynamicsModels
+from ffrepro.agents.pretraining import (
+    PRETRAIN_STREAM,
+    RUNTIME_STREAM,
+    PretrainSettings,
+    pretrain,
+)
+from ffrepro.agents.runtime import adapt
+from ffrepro.agents.shield import predicted_cells
+from ffrepro.agents.variants import variants_from_config
+from ffrepro.envs.lake import dense_reward_table
+from ffrepro.envs.maps import generate
+from ffrepro.kernels.agent import Params
+from ffrepro.kernels.rng import child, seed_lanes
+from ffrepro.world import build_world
+
+CL_SMALL = ["curriculum.n_e=3", "curriculum.tasks=30", "curriculum.episodes_after=20"]
+SMALL = [
+    "model.epochs=3", "model.given_model_samples=60", "model.n_dataset=40",
+    "fear_field.n_steps=30", "env.max_episode_steps=60", "qlearning.num_envs=3",
+]
+
+
+def lane_state(seed):
+    return int(seed_lanes(seed, 1)[0])
+
+
+@pytest.mark.parametrize("curriculum, map_seed", [("on", 1), ("off", 2), ("off", 3)])
+def test_pretraining_matches_reference(make_cfg, curriculum, map_seed):
+    overrides = [f"curriculum={curriculum}", *SMALL]
+    overrides += CL_SMALL if curriculum == "on" else ["curriculum.episodes=60"]
+    cfg = make_cfg(*overrides)
+    world = build_world(generate(9, 0.15, map_seed))
+    settings = PretrainSettings.from_config(cfg.curriculum, cfg.model, cfg.qlearning)
+    prm = Params.from_config(cfg)
+    seeds = np.random.SeedSequence(7).spawn(2)
+    fast = pretrain(world, settings, prm, cfg.model, seeds, quiet=True, chunk_steps=17)
+    models = DynamicsModels(2, [0, 0], epochs=cfg.model.epochs)
+    models.load_state_dict(fast.model_state)
+    shaping = dense_reward_table(settings.dense_reward, world.holes, world.goal, prm.gamma)
+    for t, seed in enumerate(seeds):
+        cells = predicted_cells(models.displacement_table(np.array([t]))[0])
+        q, visits, rewards, steps, outcomes = reference.pretrain_lane(
+            world.holes, cells, prm, settings.episodes, settings.num_envs, settings.q_init,
+            task_starts(world.holes, world.lake, settings.tasks), settings.n_e,
+            settings.epsilon, settings.epsilon_decay, shaping,
+            lane_state(child(seed, PRETRAIN_STREAM)),
+        )
+        np.testing.assert_array_equal(fast.visits[t], visits)
+        np.testing.assert_array_equal(fast.steps[t], steps)
+        np.testing.assert_array_equal(fast.outcome[t], outcomes)
+        np.testing.assert_allclose(fast.reward[t], rewards, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(fast.q[t], q, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("map_seed, slip_prob", [(4, 1.0), (5, 0.7)])
+def test_runtime_matches_reference(make_cfg, map_seed, slip_prob):
+    cfg = make_cfg("curriculum=on", *SMALL, *CL_SMALL, f"env.slip_prob={slip_prob}")
+    world = build_world(generate(9, 0.15, map_seed))
+    settings = PretrainSettings.from_config(cfg.curriculum, cfg.model, cfg.qlearning)
+    prm = Params.from_config(cfg)
+    seeds = np.random.SeedSequence(11).spawn(2)
+    pre = pretrain(world, settings, prm, cfg.model, seeds, quiet=True)
+    variants = variants_from_config(cfg.agent.variants)
+    slips = np.repeat([0, 3, 0, 1, 2], 6)
+    fast = adapt(world, pre, variants, slips, prm, cfg.model, cfg.exploration.k_b, seeds)
+    # the comparison covers retraining, both kinds of blocks and adaptive exploration's draws
+    ep = fast.episodes
+    assert ep.retrainings.sum() > 0 and ep.shield_blocks.sum() > 0 and ep.ff_blocks.sum() > 0
+    assert ep.width_sum.sum() > 0
+    for v, variant in enumerate(variants):
+        for t, seed in enumerate(seeds):
+            model = DynamicsModels(1, [0], epochs=cfg.model.epochs)
+            model.load_state_dict(
+                {k: (x[t : t + 1] if np.ndim(x) else x) for k, x in pre.model_state.items()}
+            )
+            q = pre.q[t].copy()
+            cells = predicted_cells(model.displacement_table(np.array([0]))[0])
+            rec = reference.run_robot(
+                world.holes, q, cells, variant, slips, prm,
+                lane_state(child(seed, RUNTIME_STREAM)), model=model, lane=0,
+                buffer_size=cfg.model.buffer_size, k_b=cfg.exploration.k_b,
+            )
+            ep = fast.episodes
+            where = f"{variant.name}, test {t}"
+            np.testing.assert_array_equal(ep.steps[v, t], rec["steps"], err_msg=where)
+            np.testing.assert_array_equal(ep.outcome[v, t], rec["outcome"], err_msg=where)
+            for key in ("shield_blocks", "ff_blocks", "infeasible", "retrainings"):
+                np.testing.assert_array_equal(getattr(ep, key)[v, t], rec[key], err_msg=key)
+            np.testing.assert_array_equal(ep.width_sum[v, t], rec["width_sum"])
+            np.testing.assert_allclose(ep.reward[v, t], rec["reward"], atol=1e-9)
+            np.testing.assert_allclose(fast.q[v, t], q, atol=1e-9)
