@@ -2,9 +2,10 @@
 
 ``Q(s,a) += alpha * (r + gamma * max_a' Q(s',a') * (1 - terminated) - Q(s,a))``,
 ``alpha = 0.4``, ``gamma = 0.999``; truncation is not termination. With a shield the ``max`` runs
-over the actions the shield would allow in ``s'`` (shield-aware bootstrap). Proposals are epsilon-greedy; ties
-among maximal values are broken at random with the lane's own RNG. The ``num_envs`` instances of a
-test share one table; their updates of one step are summed (collisions accumulate).
+over the actions the shield would allow in ``s'`` (shield-aware bootstrap). Proposals are
+epsilon-greedy; ties among maximal values are broken at random with the lane's own RNG. The
+``num_envs`` instances of a test share one table; their updates of one step are summed
+(collisions accumulate).
 """
 
 from __future__ import annotations
