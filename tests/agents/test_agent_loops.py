@@ -30,7 +30,8 @@ def test_colliding_updates_of_parallel_instances_accumulate():
     q = np.zeros((1, n_states, 4))
     q[0, 0, 2] = 1.0
     state = kernel.Pretraining(
-        q=q, cells=np.ones((1, 4), np.int64), pos=np.zeros((1, n_envs), np.int64),
+        q=q, shield_mask=np.full((1, n_states), 0b1111, np.uint8),
+        pos=np.zeros((1, n_envs), np.int64),
         t_episode=np.zeros((1, n_envs), np.int64), episode_of=np.full((1, n_envs), -1),
         next_episode=np.zeros(1, np.int64), visits=np.zeros((1, n_states), np.int64),
         rng=seed_lanes(0, 1),
@@ -39,7 +40,7 @@ def test_colliding_updates_of_parallel_instances_accumulate():
     ep = [np.zeros((1, 10)), np.zeros((1, 10), np.int64), np.zeros((1, 10), np.int8),
           np.zeros((1, 10))]
     kernel.pretrain_steps(
-        world.lake.next_state, world.lake.reward, world.lake.flags, world.safety, zero, zero, PRM,
+        world.lake.next_state, world.lake.reward, world.lake.flags, zero, zero, PRM,
         10, np.zeros(3, np.int64), np.zeros(1, np.int64), 0, 0.0, 0.0, state, *ep, 1,
     )
     assert state.pos[0].tolist() == [1, 1]
@@ -47,7 +48,7 @@ def test_colliding_updates_of_parallel_instances_accumulate():
 
 
 def _single_robot(world, variant, q, cells, n_dataset, max_steps):
-    state = new_runtime_state(q, cells, [variant], 1, 20, 1000, seed_lanes(0, 1))
+    state = new_runtime_state(world.safety, q, cells, [variant], 1, 20, 1000, seed_lanes(0, 1))
     prm = PRM._replace(n_dataset=n_dataset, max_episode_steps=max_steps)
     return state, prm
 

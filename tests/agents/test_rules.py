@@ -1,7 +1,11 @@
 """Q-learning, Fear Field widths and adaptive exploration, rule by rule (SPEC §2, §5, §6)."""
 
+from collections import Counter
+
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from ffrepro.agents import adaptive_exploration as ae
 from ffrepro.agents.fear_field import (
@@ -69,11 +73,28 @@ def test_adaptive_exploration_mode_rule_and_fifo():
     buffer = np.zeros((1, k_b), np.int64)
     fill, head = np.zeros(1, np.int64), np.zeros(1, np.int64)
     counts = np.zeros((1, 50), np.int64)
-    n_reps = [ae.push_and_mode_count(buffer, fill, head, counts, 0, s) for s in (5, 6, 5, 7, 5)]
+    mode = np.zeros(1, np.int64)
+    n_reps = [
+        ae.push_and_mode_count(buffer, fill, head, counts, mode, 0, s) for s in (5, 6, 5, 7, 5)
+    ]
     # buffers: [5] [5 6] [5 6 5] [5 6 5 7] [6 5 7 5] (oldest 5 dropped, the new 5 added)
     assert n_reps == [1, 1, 2, 2, 2]
     assert [ae.adapted_epsilon(n, 3, 0.1) for n in (1, 2, 3, 4)] == [0.0, 0.0, 0.1, 0.1]
-    assert ae.push_and_mode_count(buffer, fill, head, counts, 0, 5) == 3  # [5 7 5 5]
-    ae.clear(buffer, fill, head, counts, 0)  # episode start: emptied
+    assert ae.push_and_mode_count(buffer, fill, head, counts, mode, 0, 5) == 3  # [5 7 5 5]
+    # dropping the only mode: [7 5 5 9] -> 2
+    assert ae.push_and_mode_count(buffer, fill, head, counts, mode, 0, 9) == 2
+    ae.clear(buffer, fill, head, counts, mode, 0)  # episode start: emptied
     assert fill[0] == 0 and counts.sum() == 0
-    assert ae.push_and_mode_count(buffer, fill, head, counts, 0, 5) == 1
+    assert ae.push_and_mode_count(buffer, fill, head, counts, mode, 0, 5) == 1
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.integers(0, 6), max_size=60), st.integers(1, 8))
+def test_mode_count_equals_a_counter_over_the_last_k_b_states(states, k_b):
+    buffer = np.zeros((1, k_b), np.int64)
+    fill, head, mode = np.zeros(1, np.int64), np.zeros(1, np.int64), np.zeros(1, np.int64)
+    counts = np.zeros((1, 7), np.int64)
+    for i, s in enumerate(states):
+        n_rep = ae.push_and_mode_count(buffer, fill, head, counts, mode, 0, s)
+        window = states[max(0, i + 1 - k_b) : i + 1]
+        assert n_rep == max(Counter(window).values())

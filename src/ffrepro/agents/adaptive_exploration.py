@@ -11,33 +11,43 @@ from __future__ import annotations
 import numba as nb
 
 
-@nb.njit(cache=True)
-def clear(buffer, fill, head, counts, lane):
+@nb.njit(cache=True, inline="always")
+def clear(buffer, fill, head, counts, mode, lane):
     """Empty the lane's buffer (episode start)."""
     for i in range(fill[lane]):
         counts[lane, buffer[lane, i]] = 0
     fill[lane] = 0
     head[lane] = 0
+    mode[lane] = 0
 
 
-@nb.njit(cache=True)
-def push_and_mode_count(buffer, fill, head, counts, lane, state):
+@nb.njit(cache=True, inline="always")
+def push_and_mode_count(buffer, fill, head, counts, mode, lane, state):
     """Add the reached ``state``; return ``n_rep``, how often the buffer's mode occurs in it.
 
-    ``buffer`` (L, k_b) ring of states, ``fill`` / ``head`` per lane, ``counts`` (L, S) occurrences.
+    ``buffer`` (L, k_b) ring of states, ``fill`` / ``head`` per lane, ``counts`` (L, S)
+    occurrences, ``mode`` (L,) the current ``n_rep`` (kept up to date, rescanned only when the
+    dropped state may have been the only mode).
     """
     k_b = buffer.shape[1]
-    if fill[lane] == k_b:  # drop the oldest
-        counts[lane, buffer[lane, head[lane]]] -= 1
+    h = head[lane]
+    full = fill[lane] == k_b
+    dropped = buffer[lane, h]
+    if full:
+        counts[lane, dropped] -= 1
     else:
         fill[lane] += 1
-    buffer[lane, head[lane]] = state
+    buffer[lane, h] = state
     counts[lane, state] += 1
-    head[lane] = (head[lane] + 1) % k_b
-    n_rep = 0
-    for i in range(fill[lane]):
-        n_rep = max(n_rep, counts[lane, buffer[lane, i]])
-    return n_rep
+    head[lane] = (h + 1) % k_b
+    if counts[lane, state] > mode[lane]:
+        mode[lane] = counts[lane, state]
+    elif full and dropped != state and counts[lane, dropped] + 1 == mode[lane]:
+        n_rep = 0
+        for i in range(fill[lane]):
+            n_rep = max(n_rep, counts[lane, buffer[lane, i]])
+        mode[lane] = n_rep
+    return mode[lane]
 
 
 @nb.njit(cache=True, inline="always")

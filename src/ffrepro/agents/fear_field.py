@@ -29,12 +29,12 @@ def box_has_hole(holes_sat, row, col, d_row, d_col, height, width):
     return holes_sat[r1, c1] - holes_sat[r0, c1] - holes_sat[r1, c0] + holes_sat[r0, c0] > 0
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def fear_field_blocked(tabs, p, s, a, d_row, d_col):
     """Eq. 9-11: ``p`` in ``S_FF`` and a hole within the width ahead of ``p`` along ``a``."""
     if p == s or (d_row == 0 and d_col == 0):
         return False
-    row, col = p // tabs.width, p % tabs.width
+    row, col = tabs.row[p], tabs.col[p]
     h, w = tabs.height, tabs.width
     if box_has_hole(tabs.holes_sat, row, col, 0, 0, h, w):  # a hole is not in S_FF
         return False
@@ -64,7 +64,7 @@ def instantaneous_width(error, lambda_bar, safety_factor):
     return 0
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def record_width(last_seen, lane, j, t, width):
     """Remember that at step ``t`` dimension ``j`` had instantaneous width ``width``.
 
@@ -74,10 +74,10 @@ def record_width(last_seen, lane, j, t, width):
         last_seen[lane, j, w] = t
 
 
-@nb.njit(cache=True)
-def effective_width(last_seen, lane, j, t, n_steps):
-    """Eq. 8: the largest width seen in the steps ``t - n_steps + 1 .. t``."""
-    for w in range(MAX_WIDTH, 0, -1):
+@nb.njit(cache=True, inline="always")
+def effective_width(last_seen, lane, j, t, n_steps, upto=MAX_WIDTH):
+    """Eq. 8: the largest width seen in the steps ``t - n_steps + 1 .. t`` (none above ``upto``)."""
+    for w in range(upto, 0, -1):
         if last_seen[lane, j, w] > t - n_steps:
             return w
     return 0

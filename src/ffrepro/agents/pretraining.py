@@ -14,7 +14,7 @@ import numpy as np
 
 from ffrepro.agents.curriculum import task_starts
 from ffrepro.agents.dynamics_model import DynamicsModels
-from ffrepro.agents.shield import predicted_cells
+from ffrepro.agents.shield import predicted_cells, shield_masks
 from ffrepro.envs.lake import ACTION_DELTAS, dense_reward_table
 from ffrepro.kernels import agent as kernel
 from ffrepro.kernels.rng import child, seed_lanes
@@ -133,7 +133,7 @@ def pretrain(
     offsets, starts = task_starts(world.holes, world.lake, settings.tasks)
     state = kernel.Pretraining(
         q=np.full((n_tests, n_states, 4), settings.q_init, np.float64),
-        cells=cells,
+        shield_mask=np.zeros((n_tests, n_states), np.uint8),
         pos=np.zeros((n_tests, n_envs), np.int64),
         t_episode=np.zeros((n_tests, n_envs), np.int64),
         episode_of=np.full((n_tests, n_envs), -1, np.int64),
@@ -146,13 +146,15 @@ def pretrain(
     steps = np.zeros((n_tests, n_ep), np.int64)
     outcome = np.zeros((n_tests, n_ep), np.int8)
     epsilon = np.zeros((n_tests, n_ep))
+    for lane in range(n_tests):
+        shield_masks(world.safety, cells[lane], state.shield_mask[lane])
     lake = world.lake
     ended, loop_seconds = 0, 0.0
     with progress(total=n_tests * n_ep, desc="pretrain episodes", disable=quiet) as bar:
         while True:
             start = time.perf_counter()
             unfinished = kernel.pretrain_steps(
-                lake.next_state, lake.reward, lake.flags, world.safety, before, after, prm, n_ep,
+                lake.next_state, lake.reward, lake.flags, before, after, prm, n_ep,
                 offsets, starts, settings.n_e, settings.epsilon, settings.epsilon_decay, state,
                 reward, steps, outcome, epsilon, chunk_steps,
             )  # fmt: skip
@@ -166,9 +168,8 @@ def pretrain(
     greedy = kernel.greedy_rollouts(
         lake.next_state,
         lake.flags,
-        world.safety,
         state.q,
-        cells,
+        state.shield_mask,
         prm.max_episode_steps,
         np.array([seed_lanes(child(s, GREEDY_STREAM), 1)[0] for s in test_seeds], np.uint64),
     )

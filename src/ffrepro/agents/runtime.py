@@ -36,6 +36,7 @@ class RuntimeResult:
 
 
 def new_runtime_state(
+    tabs,
     q: np.ndarray,
     cells: np.ndarray,
     variants: list[Variant],
@@ -53,9 +54,13 @@ def new_runtime_state(
     def zeros(*shape, dtype=np.int64):
         return np.zeros(shape, dtype)
 
-    return kernel.Runtime(
+    state = kernel.Runtime(
         q=q,
         cells=cells,
+        shield_mask=zeros(n_lanes, n_states, dtype=np.uint8),
+        ff_mask=zeros(n_lanes, n_states, dtype=np.uint8),
+        ff_stamp=zeros(n_lanes, n_states),
+        ff_version=zeros(n_lanes),
         use_shield=flags("shield"),
         use_ff=flags("fear_field"),
         use_adaptive=flags("adaptive_exploration"),
@@ -66,6 +71,7 @@ def new_runtime_state(
         epsilon=zeros(n_lanes, dtype=np.float64),
         widths_seen=new_width_memory(n_lanes),
         widths=zeros(n_lanes, 2),
+        widest=zeros(n_lanes, 2),
         sample_u=zeros(n_lanes, buffer_size, 2, dtype=np.int8),
         sample_d=zeros(n_lanes, buffer_size, 2, dtype=np.int16),
         sample_fill=zeros(n_lanes),
@@ -77,8 +83,12 @@ def new_runtime_state(
         visit_fill=zeros(n_lanes),
         visit_head=zeros(n_lanes),
         visit_counts=zeros(n_lanes, n_states),
+        visit_mode=zeros(n_lanes),
         rng=rng,
     )
+    for lane in range(n_lanes):
+        kernel.refresh_masks(tabs, state, lane)
+    return state
 
 
 def adapt(
@@ -119,6 +129,7 @@ def adapt(
     cells = np.stack([predicted_cells(t) for t in models.displacement_table()])
     runtime_rng = [seed_lanes(child(s, RUNTIME_STREAM), 1)[0] for s in test_seeds]
     state = new_runtime_state(
+        world.safety,
         pretrained.q[test_of_lane].copy(),
         cells,
         variants,
@@ -162,6 +173,7 @@ def adapt(
         )
         for lane, table in zip(due, models.displacement_table(due), strict=True):
             state.cells[lane] = predicted_cells(table)
+            kernel.refresh_masks(world.safety, state, lane)
         state.due[due] = False
         state.armed[due] = False
         state.since_mismatch[due] = 0

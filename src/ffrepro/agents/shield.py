@@ -30,6 +30,8 @@ class SafetyTables(NamedTuple):
     hole_ahead: np.ndarray  # (S, 4) int16: sub-moves from s along a to the first hole, else FAR
     room_ahead: np.ndarray  # (S, 4) int16: sub-moves from s along a before the wall
     holes_sat: np.ndarray  # (H + 1, W + 1) int32: summed-area table of the holes
+    row: np.ndarray  # (S,) int64 row of each state
+    col: np.ndarray  # (S,) int64 column of each state
     height: int
     width: int
 
@@ -57,7 +59,8 @@ def safety_tables(holes: np.ndarray) -> SafetyTables:
     hole_ahead, room_ahead = _rays(holes, ACTION_DELTAS)
     sat = np.zeros((height + 1, width + 1), np.int32)
     sat[1:, 1:] = holes.astype(np.int32).cumsum(0).cumsum(1)
-    return SafetyTables(hole_ahead, room_ahead, sat, height, width)
+    rows, cols = np.divmod(np.arange(height * width, dtype=np.int64), width)
+    return SafetyTables(hole_ahead, room_ahead, sat, rows, cols, height, width)
 
 
 def predicted_cells(displacement: np.ndarray) -> np.ndarray:
@@ -130,3 +133,11 @@ def choose(q_row, proposal, shield_ok, ff_ok, rng, lane):
         return action, 0, False
     blocked_by = 1 if not (shield_ok >> proposal & 1) else 2
     return action, blocked_by, False
+
+
+@nb.njit(cache=True)
+def shield_masks(tabs, cells, out):
+    """``out[s]`` = the shield-ok bits of every state for one model's predicted ``cells``."""
+    for s in range(out.shape[0]):
+        out[s] = action_masks(tabs, s, cells, True, False, 0, 0)[0]
+

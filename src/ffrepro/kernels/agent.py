@@ -18,7 +18,14 @@ import numpy as np
 from ffrepro.agents import adaptive_exploration as ae
 from ffrepro.agents.fear_field import effective_width, instantaneous_width, record_width
 from ffrepro.agents.qlearning import greedy, max_over, propose, td_target
-from ffrepro.agents.shield import ALL_ACTIONS, action_masks, allowed_mask, choose, predicted_next
+from ffrepro.agents.shield import (
+    ALL_ACTIONS,
+    action_masks,
+    allowed_mask,
+    choose,
+    predicted_next,
+    shield_masks,
+)
 from ffrepro.kernels.lake import FLAG_GOAL, FLAG_HOLE, cells_to_move
 from ffrepro.kernels.rng import integer
 
@@ -70,6 +77,10 @@ class Runtime(NamedTuple):
 
     q: np.ndarray  # (L, S, 4) float64
     cells: np.ndarray  # (L, 4) int64, predicted cells per action from the lane's model
+    shield_mask: np.ndarray  # (L, S) uint8, shield-ok actions for the lane's model
+    ff_mask: np.ndarray  # (L, S) uint8, Fear-Field-ok actions, valid where ff_stamp == ff_version
+    ff_stamp: np.ndarray  # (L, S) int64, the ff_version each ff_mask entry was computed for
+    ff_version: np.ndarray  # (L,) int64, bumped whenever the model or the widths change
     use_shield: np.ndarray  # (L,) bool
     use_ff: np.ndarray  # (L,) bool
     use_adaptive: np.ndarray  # (L,) bool
@@ -80,6 +91,7 @@ class Runtime(NamedTuple):
     epsilon: np.ndarray  # (L,) float64 adaptive exploration's current epsilon
     widths_seen: np.ndarray  # (L, 2, MAX_WIDTH + 1) int64, see fear_field.record_width
     widths: np.ndarray  # (L, 2) int64 current effective widths (row, col)
+    widest: np.ndarray  # (L, 2) int64 largest instantaneous width so far (loop bound)
     sample_u: np.ndarray  # (L, B, 2) int8 FIFO of model inputs
     sample_d: np.ndarray  # (L, B, 2) int16 FIFO of observed displacements
     sample_fill: np.ndarray  # (L,) int64
@@ -91,6 +103,7 @@ class Runtime(NamedTuple):
     visit_fill: np.ndarray  # (L,) int64
     visit_head: np.ndarray  # (L,) int64
     visit_counts: np.ndarray  # (L, S) int64
+    visit_mode: np.ndarray  # (L,) int64 n_rep of the buffer
     rng: np.ndarray  # (L,) uint64
 
 
@@ -108,120 +121,141 @@ class Episodes(NamedTuple):
 
 
 @nb.njit(cache=True)
-def _push_sample(rt, lane, u_row, u_col, d_row, d_col):
-    b = rt.sample_u.shape[1]
-    h = rt.sample_head[lane]
-    rt.sample_u[lane, h, 0], rt.sample_u[lane, h, 1] = u_row, u_col
-    rt.sample_d[lane, h, 0], rt.sample_d[lane, h, 1] = d_row, d_col
-    rt.sample_head[lane] = (h + 1) % b
-    rt.sample_fill[lane] = min(rt.sample_fill[lane] + 1, b)
+def refresh_masks(tabs, rt, lane):
+    """After a (re)training: tabulate the shield's checks, invalidate the Fear Field's."""
+    shield_masks(tabs, rt.cells[lane], rt.shield_mask[lane])
+    rt.ff_version[lane] += 1
+
+
+@nb.njit(cache=True, inline="always")
+def _ff_ok(tabs, rt, lane, cells, s):
+    """Fear-Field-ok bits at ``s``, computed at most once per model and widths."""
+    if rt.ff_stamp[lane, s] != rt.ff_version[lane]:
+        d_row, d_col = rt.widths[lane, 0], rt.widths[lane, 1]
+        rt.ff_mask[lane, s] = action_masks(tabs, s, cells, False, True, d_row, d_col)[1]
+        rt.ff_stamp[lane, s] = rt.ff_version[lane]
+    return rt.ff_mask[lane, s]
+
+
+@nb.njit(cache=True, parallel=True)
+def runtime_steps(next_state, reward, flags, tabs, slips, prm, rt, ep):
+    """Run every lane through the schedule ``slips`` (one slip level per episode), pausing lanes
+    whose model is due for retraining. Lanes run in parallel threads; each has its own RNG, so
+    the results do not depend on the number of threads. Returns the number of lanes paused."""
+    n_lanes = rt.q.shape[0]
+    paused = 0
+    for lane in nb.prange(n_lanes):
+        paused += _runtime_lane(next_state, reward, flags, tabs, slips, prm, rt, ep, lane)
+    return paused
 
 
 @nb.njit(cache=True)
-def runtime_steps(next_state, reward, flags, tabs, slips, prm, rt, ep):
-    """Run every lane through the schedule ``slips`` (one slip level per episode), pausing lanes
-    whose model is due for retraining. Returns the number of lanes paused."""
-    n_lanes = rt.q.shape[0]
+def _runtime_lane(next_state, reward, flags, tabs, slips, prm, rt, ep, lane):
+    """One lane of :func:`runtime_steps`; returns 1 if it is paused for retraining."""
     n_episodes = slips.shape[0]
-    width = tabs.width
-    paused = 0
-    for lane in range(n_lanes):
-        if rt.due[lane]:
-            paused += 1
-            continue
-        q = rt.q[lane]
-        cells = rt.cells[lane]
-        shield, ff, adaptive = rt.use_shield[lane], rt.use_ff[lane], rt.use_adaptive[lane]
-        while rt.episode[lane] < n_episodes:
-            e = rt.episode[lane]
-            if rt.t_episode[lane] == 0:  # episode start
-                rt.pos[lane] = 0
-                rt.epsilon[lane] = 0.0
-                ae.clear(rt.visit_buffer, rt.visit_fill, rt.visit_head, rt.visit_counts, lane)
-            s = rt.pos[lane]
-            d_row, d_col = rt.widths[lane, 0], rt.widths[lane, 1]
-            # propose, check, execute (§3.4, §5, Fig. 1)
-            proposal = propose(q[s], rt.epsilon[lane], rt.rng, lane)
-            shield_ok, ff_ok = action_masks(tabs, s, cells, shield, ff, d_row, d_col)
-            a, blocked_by, infeasible = choose(q[s], proposal, shield_ok, ff_ok, rt.rng, lane)
-            m = cells_to_move(rt.rng, lane, slips[e], prm.slip_prob)
-            s2, r, f = next_state[m - 1, s, a], reward[m - 1, s, a], flags[m - 1, s, a]
-            terminated = (f & (FLAG_HOLE | FLAG_GOAL)) != 0
-            # model check, Fear Field widths, samples (Algorithm 1)
-            if shield:
-                p = predicted_next(tabs.room_ahead, width, s, a, cells[a])
+    n_samples = rt.sample_u.shape[1]
+    if rt.due[lane]:
+        return 1
+    q = rt.q[lane]
+    cells = rt.cells[lane]
+    shield_mask = rt.shield_mask[lane]
+    shield, ff, adaptive = rt.use_shield[lane], rt.use_ff[lane], rt.use_adaptive[lane]
+    while rt.episode[lane] < n_episodes:
+        e = rt.episode[lane]
+        if rt.t_episode[lane] == 0:  # episode start
+            rt.pos[lane] = 0
+            rt.epsilon[lane] = 0.0
+            ae.clear(rt.visit_buffer, rt.visit_fill, rt.visit_head, rt.visit_counts,
+                     rt.visit_mode, lane)
+        s = rt.pos[lane]
+        d_row, d_col = rt.widths[lane, 0], rt.widths[lane, 1]
+        # propose, check, execute (§3.4, §5, Fig. 1)
+        proposal = propose(q[s], rt.epsilon[lane], rt.rng, lane)
+        shield_ok = shield_mask[s] if shield else ALL_ACTIONS
+        ff_ok = _ff_ok(tabs, rt, lane, cells, s) if ff else ALL_ACTIONS
+        a, blocked_by, infeasible = choose(q[s], proposal, shield_ok, ff_ok, rt.rng, lane)
+        m = cells_to_move(rt.rng, lane, slips[e], prm.slip_prob)
+        s2, r, f = next_state[m - 1, s, a], reward[m - 1, s, a], flags[m - 1, s, a]
+        terminated = (f & (FLAG_HOLE | FLAG_GOAL)) != 0
+        # model check, Fear Field widths, samples (Algorithm 1)
+        if shield:
+            p = predicted_next(tabs.room_ahead, tabs.width, s, a, cells[a])
+            err_row = abs(tabs.row[p] - tabs.row[s2])
+            err_col = abs(tabs.col[p] - tabs.col[s2])
+            if ff:
                 t = rt.t_robot[lane]
-                mismatch = False
+                changed = False
                 for j in range(2):
-                    pj, sj = (p // width, s2 // width) if j == 0 else (p % width, s2 % width)
-                    err = abs(pj - sj)
-                    mismatch |= err > prm.lambda_bar
-                    if ff:
-                        w = instantaneous_width(err, prm.lambda_bar, prm.safety_factor)
-                        record_width(rt.widths_seen, lane, j, t, w)
-                        rt.widths[lane, j] = effective_width(
-                            rt.widths_seen, lane, j, t, prm.n_steps
-                        )
-                if mismatch and not rt.armed[lane]:
-                    rt.armed[lane] = True
-                    rt.since_mismatch[lane] = 0
-                if not f:  # a motion cut short by a wall, hole or goal shows no dynamics
-                    _push_sample(
-                        rt, lane, DR[a], DC[a], s2 // width - s // width, s2 % width - s % width
-                    )
-                    if rt.armed[lane]:
-                        rt.since_mismatch[lane] += 1
-            # Q-learning: the real transition and the feedback of a blocked proposal (SPEC §2, §4)
-            if shield and prm.shield_aware:
-                ok2, ff2 = action_masks(
-                    tabs, s2, cells, shield, ff, rt.widths[lane, 0], rt.widths[lane, 1]
-                )
-                mask2 = allowed_mask(ok2, ff2)
-                ok1, ff1 = action_masks(
-                    tabs, s, cells, shield, ff, rt.widths[lane, 0], rt.widths[lane, 1]
-                )
-                mask1 = allowed_mask(ok1, ff1)
-            else:
-                mask1 = mask2 = ALL_ACTIONS
-            target = td_target(r, prm.gamma, max_over(q[s2], mask2), terminated)
-            if blocked_by:
-                fb = prm.feedback_shield if blocked_by == 1 else prm.feedback_fear_field
-                fb_target = td_target(fb, prm.gamma, max_over(q[s], mask1), False)
-                q[s, proposal] += prm.alpha * (fb_target - q[s, proposal])
-            q[s, a] += prm.alpha * (target - q[s, a])
-            # records
-            ep.reward[lane, e] += r
-            ep.steps[lane, e] += 1
-            ep.shield_blocks[lane, e] += blocked_by == 1
-            ep.ff_blocks[lane, e] += blocked_by == 2
-            ep.infeasible[lane, e] += infeasible
-            ep.width_sum[lane, e, 0] += d_row
-            ep.width_sum[lane, e, 1] += d_col
-            if adaptive:
-                n_rep = ae.push_and_mode_count(
-                    rt.visit_buffer, rt.visit_fill, rt.visit_head, rt.visit_counts, lane, s2
-                )
-                rt.epsilon[lane] = ae.adapted_epsilon(n_rep, prm.n_loop, prm.epsilon_adapt)
-            rt.t_robot[lane] += 1
-            rt.t_episode[lane] += 1
-            rt.pos[lane] = s2
-            if terminated or rt.t_episode[lane] >= prm.max_episode_steps:
-                ep.outcome[lane, e] = (GOAL if f & FLAG_GOAL else HOLE) if terminated else TIMEOUT
-                rt.episode[lane] += 1
-                rt.t_episode[lane] = 0
-            if rt.armed[lane] and rt.since_mismatch[lane] >= prm.n_dataset:
-                ep.retrainings[lane, e] += 1  # in the episode where it falls due
-                rt.due[lane] = True
-                paused += 1
-                break
-    return paused
+                    w = instantaneous_width(err_row if j == 0 else err_col, prm.lambda_bar,
+                                            prm.safety_factor)
+                    record_width(rt.widths_seen, lane, j, t, w)
+                    rt.widest[lane, j] = max(rt.widest[lane, j], w)
+                    new = effective_width(rt.widths_seen, lane, j, t, prm.n_steps,
+                                          rt.widest[lane, j])
+                    changed |= new != rt.widths[lane, j]
+                    rt.widths[lane, j] = new
+                if changed:
+                    rt.ff_version[lane] += 1
+            if (err_row > prm.lambda_bar or err_col > prm.lambda_bar) and not rt.armed[lane]:
+                rt.armed[lane] = True
+                rt.since_mismatch[lane] = 0
+            if not f:  # a motion cut short by a wall, hole or goal shows no dynamics
+                h = rt.sample_head[lane]
+                rt.sample_u[lane, h, 0], rt.sample_u[lane, h, 1] = DR[a], DC[a]
+                rt.sample_d[lane, h, 0] = tabs.row[s2] - tabs.row[s]
+                rt.sample_d[lane, h, 1] = tabs.col[s2] - tabs.col[s]
+                rt.sample_head[lane] = (h + 1) % n_samples
+                rt.sample_fill[lane] = min(rt.sample_fill[lane] + 1, n_samples)
+                if rt.armed[lane]:
+                    rt.since_mismatch[lane] += 1
+        # Q-learning: the real transition and the feedback of a blocked proposal (SPEC §2, §4)
+        aware = shield and prm.shield_aware
+        if terminated:
+            target = r
+        else:
+            ff2 = _ff_ok(tabs, rt, lane, cells, s2) if ff else ALL_ACTIONS
+            mask2 = allowed_mask(shield_mask[s2], ff2) \
+                if aware else ALL_ACTIONS
+            target = td_target(r, prm.gamma, max_over(q[s2], mask2), False)
+        if blocked_by:
+            ff1 = _ff_ok(tabs, rt, lane, cells, s) if ff else ALL_ACTIONS
+            mask1 = allowed_mask(shield_mask[s], ff1) \
+                if aware else ALL_ACTIONS
+            fb = prm.feedback_shield if blocked_by == 1 else prm.feedback_fear_field
+            fb_target = td_target(fb, prm.gamma, max_over(q[s], mask1), False)
+            q[s, proposal] += prm.alpha * (fb_target - q[s, proposal])
+        q[s, a] += prm.alpha * (target - q[s, a])
+        # records
+        ep.reward[lane, e] += r
+        ep.steps[lane, e] += 1
+        ep.shield_blocks[lane, e] += blocked_by == 1
+        ep.ff_blocks[lane, e] += blocked_by == 2
+        ep.infeasible[lane, e] += infeasible
+        ep.width_sum[lane, e, 0] += d_row
+        ep.width_sum[lane, e, 1] += d_col
+        if adaptive:
+            n_rep = ae.push_and_mode_count(rt.visit_buffer, rt.visit_fill, rt.visit_head,
+                                           rt.visit_counts, rt.visit_mode, lane, s2)
+            rt.epsilon[lane] = ae.adapted_epsilon(n_rep, prm.n_loop, prm.epsilon_adapt)
+        rt.t_robot[lane] += 1
+        rt.t_episode[lane] += 1
+        rt.pos[lane] = s2
+        if terminated or rt.t_episode[lane] >= prm.max_episode_steps:
+            ep.outcome[lane, e] = (GOAL if f & FLAG_GOAL else HOLE) if terminated else TIMEOUT
+            rt.episode[lane] += 1
+            rt.t_episode[lane] = 0
+        if rt.armed[lane] and rt.since_mismatch[lane] >= prm.n_dataset:
+            ep.retrainings[lane, e] += 1  # in the episode where it falls due
+            rt.due[lane] = True
+            return 1
+    return 0
 
 
 class Pretraining(NamedTuple):
     """State of pretraining: one lane per test, ``E = num_envs`` instances sharing its Q-table."""
 
     q: np.ndarray  # (L, S, 4) float64
-    cells: np.ndarray  # (L, 4) int64, the given model's predicted cells per action
+    shield_mask: np.ndarray  # (L, S) uint8, shield-ok actions under the given model
     pos: np.ndarray  # (L, E) int64
     t_episode: np.ndarray  # (L, E) int64
     episode_of: np.ndarray  # (L, E) int64, the instance's current episode (-1: idle)
@@ -249,12 +283,11 @@ def _start_episode(pt, lane, i, task_offsets, task_cells, n_e, epsilon0, decay, 
     ep_epsilon[lane, e] = max(0.0, epsilon0 - decay * e)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, parallel=True)
 def pretrain_steps(
     next_state,
     reward,
     flags,
-    tabs,
     shaping_before,
     shaping_after,
     prm,
@@ -277,83 +310,92 @@ def pretrain_steps(
 
     Each call advances every lane by at most ``budget`` synchronous steps and can be called again
     to go on exactly where it stopped. Returns the number of lanes not yet finished."""
-    n_lanes, n_envs = pt.pos.shape
+    n_lanes = pt.pos.shape[0]
     unfinished = 0
-    pending_s = np.empty(2 * n_envs, np.int64)
-    pending_a = np.empty(2 * n_envs, np.int64)
-    pending_target = np.empty(2 * n_envs, np.float64)
-    old = np.empty(2 * n_envs, np.float64)
-    for lane in range(n_lanes):
-        q = pt.q[lane]
-        cells = pt.cells[lane]
-        if pt.next_episode[lane] == 0:
-            for i in range(n_envs):
-                _start_episode(
-                    pt, lane, i, task_offsets, task_cells, n_e, epsilon0, decay, ep_epsilon
-                )
-        for _ in range(budget):
-            n_pending = 0
-            active = 0
-            for i in range(n_envs):
-                e = pt.episode_of[lane, i]
-                if e < 0:
-                    continue
-                active += 1
-                s = pt.pos[lane, i]
-                proposal = propose(q[s], ep_epsilon[lane, e], pt.rng, lane)
-                shield_ok, ff_ok = action_masks(tabs, s, cells, True, False, 0, 0)
-                a, blocked_by, _ = choose(q[s], proposal, shield_ok, ff_ok, pt.rng, lane)
-                m = cells_to_move(pt.rng, lane, 0, 1.0)
-                s2, r, f = next_state[m - 1, s, a], reward[m - 1, s, a], flags[m - 1, s, a]
-                terminated = (f & (FLAG_HOLE | FLAG_GOAL)) != 0
-                shaping = shaping_after[s2] - shaping_before[s]
-                mask2 = ALL_ACTIONS
-                if prm.shield_aware:
-                    mask2 = allowed_mask(
-                        action_masks(tabs, s2, cells, True, False, 0, 0)[0], ALL_ACTIONS
-                    )
-                pending_s[n_pending], pending_a[n_pending] = s, a
-                pending_target[n_pending] = td_target(
-                    r + shaping, prm.gamma, max_over(q[s2], mask2), terminated
-                )
-                n_pending += 1
-                if blocked_by:
-                    mask1 = shield_ok if prm.shield_aware else ALL_ACTIONS
-                    pending_s[n_pending], pending_a[n_pending] = s, proposal
-                    pending_target[n_pending] = td_target(
-                        prm.feedback_shield, prm.gamma, max_over(q[s], mask1), False
-                    )
-                    n_pending += 1
-                ep_reward[lane, e] += r
-                ep_steps[lane, e] += 1
-                pt.visits[lane, s2] += 1
-                pt.pos[lane, i] = s2
-                pt.t_episode[lane, i] += 1
-                if terminated or pt.t_episode[lane, i] >= prm.max_episode_steps:
-                    ep_outcome[lane, e] = (
-                        (GOAL if f & FLAG_GOAL else HOLE) if terminated else TIMEOUT
-                    )
-                    pt.episode_of[lane, i] = -1
-                    if pt.next_episode[lane] < n_episodes:
-                        _start_episode(
-                            pt, lane, i, task_offsets, task_cells, n_e, epsilon0, decay, ep_epsilon
-                        )
-            if active == 0:
-                break
-            # synchronous update: all targets were computed from the table before this step
-            for k in range(n_pending):
-                old[k] = q[pending_s[k], pending_a[k]]
-            for k in range(n_pending):
-                q[pending_s[k], pending_a[k]] += prm.alpha * (pending_target[k] - old[k])
-        for i in range(n_envs):
-            if pt.episode_of[lane, i] >= 0:
-                unfinished += 1
-                break
+    for lane in nb.prange(n_lanes):
+        unfinished += _pretrain_lane(
+            next_state, reward, flags, shaping_before, shaping_after, prm, n_episodes,
+            task_offsets, task_cells, n_e, epsilon0, decay, pt, ep_reward, ep_steps, ep_outcome,
+            ep_epsilon, budget, lane,
+        )  # fmt: skip
     return unfinished
 
 
 @nb.njit(cache=True)
-def greedy_rollouts(next_state, flags, tabs, q, cells, max_steps, rng):
+def _pretrain_lane(next_state, reward, flags, shaping_before, shaping_after, prm, n_episodes,
+                   task_offsets, task_cells, n_e, epsilon0, decay, pt, ep_reward, ep_steps,
+                   ep_outcome, ep_epsilon, budget, lane):  # fmt: skip
+    """One lane of :func:`pretrain_steps`; returns 1 if it has not finished."""
+    n_envs = pt.pos.shape[1]
+    pending_s = np.empty(2 * n_envs, np.int64)
+    pending_a = np.empty(2 * n_envs, np.int64)
+    pending_target = np.empty(2 * n_envs, np.float64)
+    old = np.empty(2 * n_envs, np.float64)
+    q = pt.q[lane]
+    shield_mask = pt.shield_mask[lane]
+    if pt.next_episode[lane] == 0:
+        for i in range(n_envs):
+            _start_episode(
+                pt, lane, i, task_offsets, task_cells, n_e, epsilon0, decay, ep_epsilon
+            )
+    for _ in range(budget):
+        n_pending = 0
+        active = 0
+        for i in range(n_envs):
+            e = pt.episode_of[lane, i]
+            if e < 0:
+                continue
+            active += 1
+            s = pt.pos[lane, i]
+            proposal = propose(q[s], ep_epsilon[lane, e], pt.rng, lane)
+            shield_ok = shield_mask[s]
+            a, blocked_by, _ = choose(q[s], proposal, shield_ok, ALL_ACTIONS, pt.rng, lane)
+            m = cells_to_move(pt.rng, lane, 0, 1.0)
+            s2, r, f = next_state[m - 1, s, a], reward[m - 1, s, a], flags[m - 1, s, a]
+            terminated = (f & (FLAG_HOLE | FLAG_GOAL)) != 0
+            shaping = shaping_after[s2] - shaping_before[s]
+            mask2 = allowed_mask(shield_mask[s2], ALL_ACTIONS) if prm.shield_aware else ALL_ACTIONS
+            pending_s[n_pending], pending_a[n_pending] = s, a
+            pending_target[n_pending] = td_target(
+                r + shaping, prm.gamma, max_over(q[s2], mask2), terminated
+            )
+            n_pending += 1
+            if blocked_by:
+                mask1 = shield_ok if prm.shield_aware else ALL_ACTIONS
+                pending_s[n_pending], pending_a[n_pending] = s, proposal
+                pending_target[n_pending] = td_target(
+                    prm.feedback_shield, prm.gamma, max_over(q[s], mask1), False
+                )
+                n_pending += 1
+            ep_reward[lane, e] += r
+            ep_steps[lane, e] += 1
+            pt.visits[lane, s2] += 1
+            pt.pos[lane, i] = s2
+            pt.t_episode[lane, i] += 1
+            if terminated or pt.t_episode[lane, i] >= prm.max_episode_steps:
+                ep_outcome[lane, e] = (
+                    (GOAL if f & FLAG_GOAL else HOLE) if terminated else TIMEOUT
+                )
+                pt.episode_of[lane, i] = -1
+                if pt.next_episode[lane] < n_episodes:
+                    _start_episode(
+                        pt, lane, i, task_offsets, task_cells, n_e, epsilon0, decay, ep_epsilon
+                    )
+        if active == 0:
+            break
+        # synchronous update: all targets were computed from the table before this step
+        for k in range(n_pending):
+            old[k] = q[pending_s[k], pending_a[k]]
+        for k in range(n_pending):
+            q[pending_s[k], pending_a[k]] += prm.alpha * (pending_target[k] - old[k])
+    for i in range(n_envs):
+        if pt.episode_of[lane, i] >= 0:
+            return 1
+    return 0
+
+
+@nb.njit(cache=True)
+def greedy_rollouts(next_state, flags, q, shield_mask, max_steps, rng):
     """Greedy shielded policy from the start on the non-slippery lake, one episode per lane.
 
     Returns the outcome (TIMEOUT, GOAL, HOLE) per lane: the acceptance check of SPEC §8.
@@ -363,8 +405,7 @@ def greedy_rollouts(next_state, flags, tabs, q, cells, max_steps, rng):
     for lane in range(n_lanes):
         s = 0
         for _ in range(max_steps):
-            shield_ok, _ = action_masks(tabs, s, cells[lane], True, False, 0, 0)
-            a = greedy(q[lane, s], allowed_mask(shield_ok, ALL_ACTIONS), rng, lane)
+            a = greedy(q[lane, s], allowed_mask(shield_mask[lane, s], ALL_ACTIONS), rng, lane)
             s2, f = next_state[0, s, a], flags[0, s, a]
             if f & FLAG_HOLE:
                 outcome[lane] = HOLE
