@@ -83,6 +83,28 @@ def effective_width(last_seen, lane, j, t, n_steps, upto=MAX_WIDTH):
     return 0
 
 
+@nb.njit(cache=True, inline="always")
+def update_widths(last_seen, widest, widths, lane, t, err_row, err_col, lambda_bar, safety_factor,
+                  n_steps):
+    """After step ``t``: record both dimensions' errors and update the effective ``widths``.
+
+    ``widest`` bounds the search. Returns True when a width changed.
+    """
+    w_row = instantaneous_width(err_row, lambda_bar, safety_factor)
+    w_col = instantaneous_width(err_col, lambda_bar, safety_factor)
+    if w_row == 0 and w_col == 0 and widths[lane, 0] == 0 and widths[lane, 1] == 0:
+        return False  # no error and no Fear Field: the window max stays 0
+    changed = False
+    for j in range(2):
+        w = w_row if j == 0 else w_col
+        record_width(last_seen, lane, j, t, w)
+        widest[lane, j] = max(widest[lane, j], w)
+        new = effective_width(last_seen, lane, j, t, n_steps, widest[lane, j])
+        changed |= new != widths[lane, j]
+        widths[lane, j] = new
+    return changed
+
+
 def new_width_memory(n_lanes: int) -> np.ndarray:
     """``last_seen`` for :func:`record_width`: no width seen yet."""
     return np.full((n_lanes, 2, MAX_WIDTH + 1), -(2**62), np.int64)

@@ -16,7 +16,7 @@ import numba as nb
 import numpy as np
 
 from ffrepro.agents import adaptive_exploration as ae
-from ffrepro.agents.fear_field import effective_width, instantaneous_width, record_width
+from ffrepro.agents.fear_field import update_widths
 from ffrepro.agents.qlearning import greedy, max_over, propose, td_target
 from ffrepro.agents.shield import (
     ALL_ACTIONS,
@@ -127,14 +127,12 @@ def refresh_masks(tabs, rt, lane):
     rt.ff_version[lane] += 1
 
 
-@nb.njit(cache=True, inline="always")
-def _ff_ok(tabs, rt, lane, cells, s):
-    """Fear-Field-ok bits at ``s``, computed at most once per model and widths."""
-    if rt.ff_stamp[lane, s] != rt.ff_version[lane]:
-        d_row, d_col = rt.widths[lane, 0], rt.widths[lane, 1]
-        rt.ff_mask[lane, s] = action_masks(tabs, s, cells, False, True, d_row, d_col)[1]
-        rt.ff_stamp[lane, s] = rt.ff_version[lane]
-    return rt.ff_mask[lane, s]
+@nb.njit(cache=True)
+def _ff_compute(tabs, cells, widths, ff_mask, ff_stamp, version, s):
+    """Tabulate the Fear-Field-ok bits at ``s`` for the current model and widths ``version``."""
+    ff_mask[s] = action_masks(tabs, s, cells, False, True, widths[0], widths[1])[1]
+    ff_stamp[s] = version
+    return ff_mask[s]
 
 
 @nb.njit(cache=True, parallel=True)
@@ -151,28 +149,37 @@ def runtime_steps(next_state, reward, flags, tabs, slips, prm, rt, ep):
 
 @nb.njit(cache=True)
 def _runtime_lane(next_state, reward, flags, tabs, slips, prm, rt, ep, lane):
-    """One lane of :func:`runtime_steps`; returns 1 if it is paused for retraining."""
-    n_episodes = slips.shape[0]
-    n_samples = rt.sample_u.shape[1]
+    """One lane of :func:`runtime_steps`; returns 1 if it is paused for retraining.
+
+    The lane's scalars live in locals while it runs and are written back when it stops. The
+    cheap cases of the Fear Field look-up are written out in line: a call costs more here.
+    """
     if rt.due[lane]:
         return 1
+    n_episodes = slips.shape[0]
+    n_samples = rt.sample_u.shape[1]
     q = rt.q[lane]
     cells = rt.cells[lane]
     shield_mask = rt.shield_mask[lane]
+    ff_mask, ff_stamp, widths = rt.ff_mask[lane], rt.ff_stamp[lane], rt.widths[lane]
     shield, ff, adaptive = rt.use_shield[lane], rt.use_ff[lane], rt.use_adaptive[lane]
-    while rt.episode[lane] < n_episodes:
-        e = rt.episode[lane]
-        if rt.t_episode[lane] == 0:  # episode start
-            rt.pos[lane] = 0
-            rt.epsilon[lane] = 0.0
-            ae.clear(rt.visit_buffer, rt.visit_fill, rt.visit_head, rt.visit_counts,
-                     rt.visit_mode, lane)
-        s = rt.pos[lane]
-        d_row, d_col = rt.widths[lane, 0], rt.widths[lane, 1]
+    aware = shield and prm.shield_aware
+    s, t_episode, e, t_robot = rt.pos[lane], rt.t_episode[lane], rt.episode[lane], rt.t_robot[lane]
+    epsilon, armed, since = rt.epsilon[lane], rt.armed[lane], rt.since_mismatch[lane]
+    head, fill = rt.sample_head[lane], rt.sample_fill[lane]
+    version = rt.ff_version[lane]
+    total, n_steps, n_shield, n_ff, n_infeasible, w_row, w_col = 0.0, 0, 0, 0, 0, 0, 0
+    paused = 0
+    while e < n_episodes:
+        d_row, d_col = widths[0], widths[1]
         # propose, check, execute (§3.4, §5, Fig. 1)
-        proposal = propose(q[s], rt.epsilon[lane], rt.rng, lane)
+        proposal = propose(q[s], epsilon, rt.rng, lane)
         shield_ok = shield_mask[s] if shield else ALL_ACTIONS
-        ff_ok = _ff_ok(tabs, rt, lane, cells, s) if ff else ALL_ACTIONS
+        ff_ok = (
+            ALL_ACTIONS if d_row == 0 and d_col == 0
+            else ff_mask[s] if ff_stamp[s] == version
+            else _ff_compute(tabs, cells, widths, ff_mask, ff_stamp, version, s)
+        )  # fmt: skip
         a, blocked_by, infeasible = choose(q[s], proposal, shield_ok, ff_ok, rt.rng, lane)
         m = cells_to_move(rt.rng, lane, slips[e], prm.slip_prob)
         s2, r, f = next_state[m - 1, s, a], reward[m - 1, s, a], flags[m - 1, s, a]
@@ -182,73 +189,89 @@ def _runtime_lane(next_state, reward, flags, tabs, slips, prm, rt, ep, lane):
             p = predicted_next(tabs.room_ahead, tabs.width, s, a, cells[a])
             err_row = abs(tabs.row[p] - tabs.row[s2])
             err_col = abs(tabs.col[p] - tabs.col[s2])
-            if ff:
-                t = rt.t_robot[lane]
-                changed = False
-                for j in range(2):
-                    w = instantaneous_width(err_row if j == 0 else err_col, prm.lambda_bar,
-                                            prm.safety_factor)
-                    record_width(rt.widths_seen, lane, j, t, w)
-                    rt.widest[lane, j] = max(rt.widest[lane, j], w)
-                    new = effective_width(rt.widths_seen, lane, j, t, prm.n_steps,
-                                          rt.widest[lane, j])
-                    changed |= new != rt.widths[lane, j]
-                    rt.widths[lane, j] = new
-                if changed:
-                    rt.ff_version[lane] += 1
-            if (err_row > prm.lambda_bar or err_col > prm.lambda_bar) and not rt.armed[lane]:
-                rt.armed[lane] = True
-                rt.since_mismatch[lane] = 0
+            if ff and (err_row or err_col or d_row or d_col) and update_widths(
+                rt.widths_seen, rt.widest, rt.widths, lane, t_robot, err_row, err_col,
+                prm.lambda_bar, prm.safety_factor, prm.n_steps,
+            ):  # fmt: skip
+                version += 1
+            if not armed and (err_row > prm.lambda_bar or err_col > prm.lambda_bar):
+                armed, since = True, 0
             if not f:  # a motion cut short by a wall, hole or goal shows no dynamics
-                h = rt.sample_head[lane]
-                rt.sample_u[lane, h, 0], rt.sample_u[lane, h, 1] = DR[a], DC[a]
-                rt.sample_d[lane, h, 0] = tabs.row[s2] - tabs.row[s]
-                rt.sample_d[lane, h, 1] = tabs.col[s2] - tabs.col[s]
-                rt.sample_head[lane] = (h + 1) % n_samples
-                rt.sample_fill[lane] = min(rt.sample_fill[lane] + 1, n_samples)
-                if rt.armed[lane]:
-                    rt.since_mismatch[lane] += 1
+                rt.sample_u[lane, head, 0], rt.sample_u[lane, head, 1] = DR[a], DC[a]
+                rt.sample_d[lane, head, 0] = tabs.row[s2] - tabs.row[s]
+                rt.sample_d[lane, head, 1] = tabs.col[s2] - tabs.col[s]
+                head = (head + 1) % n_samples
+                fill = min(fill + 1, n_samples)
+                since += armed
         # Q-learning: the real transition and the feedback of a blocked proposal (SPEC §2, §4)
-        aware = shield and prm.shield_aware
         if terminated:
             target = r
         else:
-            ff2 = _ff_ok(tabs, rt, lane, cells, s2) if ff else ALL_ACTIONS
-            mask2 = allowed_mask(shield_mask[s2], ff2) \
-                if aware else ALL_ACTIONS
+            mask2 = ALL_ACTIONS
+            if aware:
+                ff2 = (
+                    ALL_ACTIONS if widths[0] == 0 and widths[1] == 0
+                    else ff_mask[s2] if ff_stamp[s2] == version
+                    else _ff_compute(tabs, cells, widths, ff_mask, ff_stamp, version, s2)
+                )  # fmt: skip
+                mask2 = allowed_mask(shield_mask[s2], ff2)
             target = td_target(r, prm.gamma, max_over(q[s2], mask2), False)
         if blocked_by:
-            ff1 = _ff_ok(tabs, rt, lane, cells, s) if ff else ALL_ACTIONS
-            mask1 = allowed_mask(shield_mask[s], ff1) \
-                if aware else ALL_ACTIONS
+            mask1 = ALL_ACTIONS
+            if aware:
+                ff1 = (
+                    ALL_ACTIONS if widths[0] == 0 and widths[1] == 0
+                    else ff_mask[s] if ff_stamp[s] == version
+                    else _ff_compute(tabs, cells, widths, ff_mask, ff_stamp, version, s)
+                )  # fmt: skip
+                mask1 = allowed_mask(shield_mask[s], ff1)
             fb = prm.feedback_shield if blocked_by == 1 else prm.feedback_fear_field
             fb_target = td_target(fb, prm.gamma, max_over(q[s], mask1), False)
             q[s, proposal] += prm.alpha * (fb_target - q[s, proposal])
         q[s, a] += prm.alpha * (target - q[s, a])
-        # records
-        ep.reward[lane, e] += r
-        ep.steps[lane, e] += 1
-        ep.shield_blocks[lane, e] += blocked_by == 1
-        ep.ff_blocks[lane, e] += blocked_by == 2
-        ep.infeasible[lane, e] += infeasible
-        ep.width_sum[lane, e, 0] += d_row
-        ep.width_sum[lane, e, 1] += d_col
+        # records of the episode so far
+        total += r
+        n_steps += 1
+        n_shield += blocked_by == 1
+        n_ff += blocked_by == 2
+        n_infeasible += infeasible
+        w_row += d_row
+        w_col += d_col
         if adaptive:
             n_rep = ae.push_and_mode_count(rt.visit_buffer, rt.visit_fill, rt.visit_head,
                                            rt.visit_counts, rt.visit_mode, lane, s2)
-            rt.epsilon[lane] = ae.adapted_epsilon(n_rep, prm.n_loop, prm.epsilon_adapt)
-        rt.t_robot[lane] += 1
-        rt.t_episode[lane] += 1
-        rt.pos[lane] = s2
-        if terminated or rt.t_episode[lane] >= prm.max_episode_steps:
-            ep.outcome[lane, e] = (GOAL if f & FLAG_GOAL else HOLE) if terminated else TIMEOUT
-            rt.episode[lane] += 1
-            rt.t_episode[lane] = 0
-        if rt.armed[lane] and rt.since_mismatch[lane] >= prm.n_dataset:
+            epsilon = ae.adapted_epsilon(n_rep, prm.n_loop, prm.epsilon_adapt)
+        t_robot += 1
+        t_episode += 1
+        s = s2
+        due = armed and since >= prm.n_dataset
+        ended = terminated or t_episode >= prm.max_episode_steps
+        if due or ended:  # flush the episode's records
+            ep.reward[lane, e] += total
+            ep.steps[lane, e] += n_steps
+            ep.shield_blocks[lane, e] += n_shield
+            ep.ff_blocks[lane, e] += n_ff
+            ep.infeasible[lane, e] += n_infeasible
+            ep.width_sum[lane, e, 0] += w_row
+            ep.width_sum[lane, e, 1] += w_col
+            total, n_steps, n_shield, n_ff, n_infeasible, w_row, w_col = 0.0, 0, 0, 0, 0, 0, 0
+        if due:
             ep.retrainings[lane, e] += 1  # in the episode where it falls due
-            rt.due[lane] = True
-            return 1
-    return 0
+        if ended:
+            ep.outcome[lane, e] = (GOAL if f & FLAG_GOAL else HOLE) if terminated else TIMEOUT
+            e += 1
+            t_episode, s, epsilon = 0, 0, 0.0  # the next episode starts at (0, 0)
+            ae.clear(rt.visit_buffer, rt.visit_fill, rt.visit_head, rt.visit_counts,
+                     rt.visit_mode, lane)
+        if due:
+            paused = 1
+            break
+    rt.pos[lane], rt.t_episode[lane], rt.episode[lane], rt.t_robot[lane] = s, t_episode, e, t_robot
+    rt.epsilon[lane], rt.armed[lane], rt.since_mismatch[lane] = epsilon, armed, since
+    rt.sample_head[lane], rt.sample_fill[lane] = head, fill
+    rt.ff_version[lane] = version
+    rt.due[lane] = paused == 1
+    return paused
 
 
 class Pretraining(NamedTuple):
