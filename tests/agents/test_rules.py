@@ -70,31 +70,31 @@ def test_width_grows_at_once_and_returns_to_zero_exactly_n_steps_after_the_last_
 
 def test_adaptive_exploration_mode_rule_and_fifo():
     k_b = 4
-    buffer = np.zeros((1, k_b), np.int64)
-    fill, head = np.zeros(1, np.int64), np.zeros(1, np.int64)
-    counts = np.zeros((1, 50), np.int64)
-    mode = np.zeros(1, np.int64)
-    n_reps = [
-        ae.push_and_mode_count(buffer, fill, head, counts, mode, 0, s) for s in (5, 6, 5, 7, 5)
-    ]
+    buffer, counts, freq = np.zeros(k_b, np.int64), np.zeros(50, np.int64), np.zeros(k_b + 1, np.int64)
+    fill = head = mode = 0
+    n_reps = []
+    for s in (5, 6, 5, 7, 5):
+        fill, head, mode = ae.push_and_mode_count(buffer, counts, freq, fill, head, mode, s)
+        n_reps.append(mode)
     # buffers: [5] [5 6] [5 6 5] [5 6 5 7] [6 5 7 5] (oldest 5 dropped, the new 5 added)
     assert n_reps == [1, 1, 2, 2, 2]
     assert [ae.adapted_epsilon(n, 3, 0.1) for n in (1, 2, 3, 4)] == [0.0, 0.0, 0.1, 0.1]
-    assert ae.push_and_mode_count(buffer, fill, head, counts, mode, 0, 5) == 3  # [5 7 5 5]
-    # dropping the only mode: [7 5 5 9] -> 2
-    assert ae.push_and_mode_count(buffer, fill, head, counts, mode, 0, 9) == 2
-    ae.clear(buffer, fill, head, counts, mode, 0)  # episode start: emptied
-    assert fill[0] == 0 and counts.sum() == 0
-    assert ae.push_and_mode_count(buffer, fill, head, counts, mode, 0, 5) == 1
+    fill, head, mode = ae.push_and_mode_count(buffer, counts, freq, fill, head, mode, 5)
+    assert mode == 3  # [5 7 5 5]
+    fill, head, mode = ae.push_and_mode_count(buffer, counts, freq, fill, head, mode, 9)
+    assert mode == 2  # dropping the only mode: [7 5 5 9]
+    fill, head, mode = ae.clear(buffer, counts, freq, fill)  # episode start: emptied
+    assert (fill, head, mode) == (0, 0, 0) and counts.sum() == 0
+    fill, head, mode = ae.push_and_mode_count(buffer, counts, freq, fill, head, mode, 5)
+    assert mode == 1
 
 
 @settings(max_examples=200, deadline=None)
 @given(st.lists(st.integers(0, 6), max_size=60), st.integers(1, 8))
 def test_mode_count_equals_a_counter_over_the_last_k_b_states(states, k_b):
-    buffer = np.zeros((1, k_b), np.int64)
-    fill, head, mode = np.zeros(1, np.int64), np.zeros(1, np.int64), np.zeros(1, np.int64)
-    counts = np.zeros((1, 7), np.int64)
+    buffer, counts, freq = np.zeros(k_b, np.int64), np.zeros(7, np.int64), np.zeros(k_b + 1, np.int64)
+    fill = head = mode = 0
     for i, s in enumerate(states):
-        n_rep = ae.push_and_mode_count(buffer, fill, head, counts, mode, 0, s)
+        fill, head, mode = ae.push_and_mode_count(buffer, counts, freq, fill, head, mode, s)
         window = states[max(0, i + 1 - k_b) : i + 1]
-        assert n_rep == max(Counter(window).values())
+        assert mode == max(Counter(window).values())

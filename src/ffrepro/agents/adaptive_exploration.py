@@ -12,42 +12,39 @@ import numba as nb
 
 
 @nb.njit(cache=True, inline="always")
-def clear(buffer, fill, head, counts, mode, lane):
-    """Empty the lane's buffer (episode start)."""
-    for i in range(fill[lane]):
-        counts[lane, buffer[lane, i]] = 0
-    fill[lane] = 0
-    head[lane] = 0
-    mode[lane] = 0
+def clear(buffer, counts, freq, fill):
+    """Empty a buffer of ``fill`` states (episode start); returns the new ``(fill, head, mode)``."""
+    for i in range(fill):
+        counts[buffer[i]] = 0
+    freq[:] = 0
+    return 0, 0, 0
 
 
 @nb.njit(cache=True, inline="always")
-def push_and_mode_count(buffer, fill, head, counts, mode, lane, state):
-    """Add the reached ``state``; return ``n_rep``, how often the buffer's mode occurs in it.
+def push_and_mode_count(buffer, counts, freq, fill, head, mode, state):
+    """Add the reached ``state``; return ``(fill, head, n_rep)``, ``n_rep`` being how often the
+    buffer's mode occurs in it.
 
-    ``buffer`` (L, k_b) ring of states, ``fill`` / ``head`` per lane, ``counts`` (L, S)
-    occurrences, ``mode`` (L,) the current ``n_rep`` (kept up to date, rescanned only when the
-    dropped state may have been the only mode).
+    ``buffer`` (k_b,) ring of states, ``counts`` (S,) occurrences of each state, ``freq``
+    (k_b + 1,) how many states occur c times; ``mode`` the largest such c. Every update is O(1).
     """
-    k_b = buffer.shape[1]
-    h = head[lane]
-    full = fill[lane] == k_b
-    dropped = buffer[lane, h]
-    if full:
-        counts[lane, dropped] -= 1
+    k_b = buffer.shape[0]
+    if fill == k_b:  # drop the oldest
+        dropped = buffer[head]
+        c = counts[dropped]
+        freq[c] -= 1
+        counts[dropped] = c - 1
+        freq[c - 1] += 1
+        if c == mode and freq[c] == 0:
+            mode = c - 1
     else:
-        fill[lane] += 1
-    buffer[lane, h] = state
-    counts[lane, state] += 1
-    head[lane] = (h + 1) % k_b
-    if counts[lane, state] > mode[lane]:
-        mode[lane] = counts[lane, state]
-    elif full and dropped != state and counts[lane, dropped] + 1 == mode[lane]:
-        n_rep = 0
-        for i in range(fill[lane]):
-            n_rep = max(n_rep, counts[lane, buffer[lane, i]])
-        mode[lane] = n_rep
-    return mode[lane]
+        fill += 1
+    buffer[head] = state
+    c = counts[state] + 1
+    counts[state] = c
+    freq[c - 1] -= 1
+    freq[c] += 1
+    return fill, (head + 1) % k_b, max(mode, c)
 
 
 @nb.njit(cache=True, inline="always")

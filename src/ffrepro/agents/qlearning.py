@@ -16,7 +16,7 @@ import numpy as np
 from ffrepro.kernels.rng import integer, uniform
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def greedy(q_row, mask, rng, lane):
     """Action of highest value among the bits of ``mask``; ties at random."""
     best = -np.inf
@@ -37,7 +37,7 @@ def greedy(q_row, mask, rng, lane):
     return -1  # empty mask: never asked for
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def propose(q_row, epsilon, rng, lane):
     """Epsilon-greedy proposal over all four actions (no random draw when ``epsilon == 0``)."""
     if epsilon > 0.0 and uniform(rng, lane) < epsilon:

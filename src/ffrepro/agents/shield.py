@@ -116,7 +116,7 @@ def allowed_mask(shield_ok, ff_ok):
     return ALL_ACTIONS
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def choose(q_row, proposal, shield_ok, ff_ok, rng, lane):
     """Execute the proposal if allowed, else the allowed action of highest Q (§3.4, SPEC §4).
 

@@ -103,6 +103,7 @@ class Runtime(NamedTuple):
     visit_fill: np.ndarray  # (L,) int64
     visit_head: np.ndarray  # (L,) int64
     visit_counts: np.ndarray  # (L, S) int64
+    visit_freq: np.ndarray  # (L, k_b + 1) int64 states per occurrence count
     visit_mode: np.ndarray  # (L,) int64 n_rep of the buffer
     rng: np.ndarray  # (L,) uint64
 
@@ -168,6 +169,9 @@ def _runtime_lane(next_state, reward, flags, tabs, slips, prm, rt, ep, lane):
     epsilon, armed, since = rt.epsilon[lane], rt.armed[lane], rt.since_mismatch[lane]
     head, fill = rt.sample_head[lane], rt.sample_fill[lane]
     version = rt.ff_version[lane]
+    visit_buffer, visit_counts = rt.visit_buffer[lane], rt.visit_counts[lane]
+    visit_freq = rt.visit_freq[lane]
+    v_fill, v_head, v_mode = rt.visit_fill[lane], rt.visit_head[lane], rt.visit_mode[lane]
     total, n_steps, n_shield, n_ff, n_infeasible, w_row, w_col = 0.0, 0, 0, 0, 0, 0, 0
     paused = 0
     while e < n_episodes:
@@ -238,9 +242,10 @@ def _runtime_lane(next_state, reward, flags, tabs, slips, prm, rt, ep, lane):
         w_row += d_row
         w_col += d_col
         if adaptive:
-            n_rep = ae.push_and_mode_count(rt.visit_buffer, rt.visit_fill, rt.visit_head,
-                                           rt.visit_counts, rt.visit_mode, lane, s2)
-            epsilon = ae.adapted_epsilon(n_rep, prm.n_loop, prm.epsilon_adapt)
+            v_fill, v_head, v_mode = ae.push_and_mode_count(
+                visit_buffer, visit_counts, visit_freq, v_fill, v_head, v_mode, s2
+            )
+            epsilon = ae.adapted_epsilon(v_mode, prm.n_loop, prm.epsilon_adapt)
         t_robot += 1
         t_episode += 1
         s = s2
@@ -261,8 +266,7 @@ def _runtime_lane(next_state, reward, flags, tabs, slips, prm, rt, ep, lane):
             ep.outcome[lane, e] = (GOAL if f & FLAG_GOAL else HOLE) if terminated else TIMEOUT
             e += 1
             t_episode, s, epsilon = 0, 0, 0.0  # the next episode starts at (0, 0)
-            ae.clear(rt.visit_buffer, rt.visit_fill, rt.visit_head, rt.visit_counts,
-                     rt.visit_mode, lane)
+            v_fill, v_head, v_mode = ae.clear(visit_buffer, visit_counts, visit_freq, v_fill)
         if due:
             paused = 1
             break
@@ -270,6 +274,7 @@ def _runtime_lane(next_state, reward, flags, tabs, slips, prm, rt, ep, lane):
     rt.epsilon[lane], rt.armed[lane], rt.since_mismatch[lane] = epsilon, armed, since
     rt.sample_head[lane], rt.sample_fill[lane] = head, fill
     rt.ff_version[lane] = version
+    rt.visit_fill[lane], rt.visit_head[lane], rt.visit_mode[lane] = v_fill, v_head, v_mode
     rt.due[lane] = paused == 1
     return paused
 
