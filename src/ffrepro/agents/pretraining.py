@@ -10,6 +10,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from ffrepro.agents.curriculum import task_starts
@@ -153,11 +154,12 @@ def pretrain(
     with progress(total=n_tests * n_ep, desc="pretrain episodes", disable=quiet) as bar:
         while True:
             start = time.perf_counter()
-            unfinished = kernel.pretrain_steps(
-                lake.next_state, lake.reward, lake.flags, before, after, prm, n_ep,
-                offsets, starts, settings.n_e, settings.epsilon, settings.epsilon_decay, state,
-                reward, steps, outcome, epsilon, chunk_steps,
-            )  # fmt: skip
+            with numba.parallel_chunksize(1):  # lanes differ in length: one at a time
+                unfinished = kernel.pretrain_steps(
+                    lake.next_state, lake.reward, lake.flags, before, after, prm, n_ep,
+                    offsets, starts, settings.n_e, settings.epsilon, settings.epsilon_decay,
+                    state, reward, steps, outcome, epsilon, chunk_steps,
+                )  # fmt: skip
             loop_seconds += time.perf_counter() - start
             if not unfinished:
                 break

@@ -11,6 +11,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from ffrepro.agents.dynamics_model import DynamicsModels
@@ -155,10 +156,11 @@ def adapt(
     loop_seconds = fit_seconds = 0.0
     while True:
         start = time.perf_counter()
-        paused = kernel.runtime_steps(
-            lake.next_state, lake.reward, lake.flags, world.safety, slips.astype(np.int64), prm,
-            state, ep,
-        )  # fmt: skip
+        with numba.parallel_chunksize(1):  # lanes differ in length: one at a time
+            paused = kernel.runtime_steps(
+                lake.next_state, lake.reward, lake.flags, world.safety, slips.astype(np.int64),
+                prm, state, ep,
+            )  # fmt: skip
         loop_seconds += time.perf_counter() - start
         if not paused:
             break

@@ -143,7 +143,7 @@ def runtime_steps(next_state, reward, flags, tabs, slips, prm, rt, ep):
     the results do not depend on the number of threads. Returns the number of lanes paused."""
     n_lanes = rt.q.shape[0]
     paused = 0
-    for lane in nb.prange(n_lanes):
+    for lane in nb.prange(n_lanes):  # callers hand lanes out one at a time (parallel_chunksize)
         paused += _runtime_lane(next_state, reward, flags, tabs, slips, prm, rt, ep, lane)
     return paused
 
