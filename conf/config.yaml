@@ -11,9 +11,19 @@ defaults:
   - experiment: paper
   - debug: null
 
-stage: map            # map (more stages arrive with the pipeline)
+stage: all            # all = pretrain -> runtime -> metrics -> figures; or one of them; or map
 seed: 0               # master seed: every test's seed derives from it
 tests: 50             # N_tests, independent repetitions per job (§7.1)
+
+paths:
+  # content-addressed results: the pretraining cache and what each stage leaves for the next
+  store: ${oc.env:FFREPRO_STORE,${hydra:runtime.cwd}/.ffrepro}
+
+metrics:              # SPEC §10
+  convergence_window: 10         # w consecutive goal episodes = converged
+  bootstrap_resamples: 2000
+  confidence: 0.95
+  bootstrap_seed: 0
 
 qlearning:            # §3.3, Table 3 "Agent"
   alpha: 0.4
@@ -40,6 +50,9 @@ hydra:
   job:
     name: ffrepro
     chdir: false
+  callbacks:
+    sweep:
+      _target_: ffrepro.sweep.SweepCallback
   run:
     dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}
   sweep:

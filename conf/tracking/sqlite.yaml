@@ -1,3 +1,4 @@
 # MLflow, embedded: SQLite at an absolute path, artifacts beside it. MLFLOW_TRACKING_URI overrides.
-root: ${oc.env:FFREPRO_HOME,${hydra:runtime.cwd}/mlflow}
+#   mlflow ui --backend-store-uri sqlite:///$PWD/mlflow/mlflow.db
+root: ${oc.env:FFREPRO_MLFLOW,${hydra:runtime.cwd}/mlflow}
 experiment: ffrepro

@@ -11,21 +11,28 @@ __version__ = "0.1.0"
 ENV_ID = "ffrepro/TimeVariantFrozenLake-v0"
 
 
-def _numba_cache_dir() -> str:
-    """Numba's on-disk cache, one folder per version of the source.
+MODEL_CODE = ("envs", "agents", "kernels", "world.py")  # what results depend on
 
-    Numba checks only a cached function's own file, not the functions it calls in other modules,
-    so an edit to a rule would leave stale machine code behind; keying the folder on a hash of
-    every source file makes any edit start a fresh cache.
-    """
+
+def source_hash(parts: tuple[str, ...] = MODEL_CODE) -> str:
+    """A hash of the package's model code: the code version of caches and results."""
+    root = Path(__file__).parent
     digest = hashlib.sha256()
-    for path in sorted(Path(__file__).parent.rglob("*.py")):
-        digest.update(path.read_bytes())
-    root = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "ffrepro" / "numba"
-    return str(root / digest.hexdigest()[:16])
+    for part in parts:
+        paths = [root / part] if part.endswith(".py") else sorted((root / part).rglob("*.py"))
+        for path in paths:
+            digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
 
 
-os.environ.setdefault("NUMBA_CACHE_DIR", _numba_cache_dir())
+# Numba checks only a cached function's own file, not the functions it calls in other modules, so
+# an edit to a rule would leave stale machine code behind: one cache folder per code version.
+_cache_home = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache"))
+os.environ.setdefault("NUMBA_CACHE_DIR", str(_cache_home / "ffrepro" / "numba" / source_hash()))
+
+# MLflow's telemetry stays off (set before any module imports mlflow).
+os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
+os.environ.setdefault("DO_NOT_TRACK", "1")
 
 if ENV_ID not in registry:
     register(id=ENV_ID, entry_point="ffrepro.envs.gym_env:TimeVariantFrozenLakeEnv")

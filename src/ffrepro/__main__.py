@@ -1,4 +1,4 @@
-"""``python -m ffrepro``: compose the config (Hydra), validate it, run the chosen stage."""
+"""``python -m ffrepro``: compose the config (Hydra), validate it, run the job's stages."""
 
 from __future__ import annotations
 
@@ -19,11 +19,18 @@ def main(cfg: DictConfig) -> None:
     except ConfigError as err:
         print(f"ffrepro: invalid config: {err}", file=sys.stderr)
         sys.exit(2)
-    out_dir = Path(HydraConfig.get().runtime.output_dir)
     if cfg.stage == "map":
         from ffrepro.stages import map as map_stage
 
-        map_stage.run(cfg.env.map, out_dir)
+        map_stage.run(cfg.env.map, Path(HydraConfig.get().runtime.output_dir))
+        return
+    from ffrepro.pipeline import run_job
+
+    try:
+        run_job(cfg)
+    except FileNotFoundError as err:  # a stage run alone without what it reads
+        print(f"ffrepro: {err}", file=sys.stderr)
+        sys.exit(1)
 
 
 if __name__ == "__main__":

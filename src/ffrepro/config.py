@@ -4,24 +4,16 @@ from __future__ import annotations
 
 from omegaconf import DictConfig
 
+from ffrepro.agents.variants import variants_from_config
+from ffrepro.envs.lake import DENSE_REWARDS
 from ffrepro.envs.maps import MapError, load_map
 from ffrepro.envs.schedule import Schedule
 
-STAGES = ("map",)
+STAGES = ("all", "pretrain", "runtime", "metrics", "figures", "map")
 
 
 class ConfigError(ValueError):
     """An invalid config value; the CLI prints it as one line and exits with status 2."""
-
-
-def _number(cfg: DictConfig, key: str, low: float, high: float, low_open: bool = False) -> None:
-    value = cfg[key] if "." not in key else _get(cfg, key)
-    ok = isinstance(value, int | float) and not isinstance(value, bool)
-    if ok:
-        ok = (value > low if low_open else value >= low) and value <= high
-    if not ok:
-        interval = f"{'(' if low_open else '['}{low}, {high}]"
-        raise ConfigError(f"{key}={value!r}: must be a number in {interval}")
 
 
 def _get(cfg: DictConfig, key: str):
@@ -31,18 +23,66 @@ def _get(cfg: DictConfig, key: str):
     return node
 
 
+def _number(cfg, key, low, high, low_open=False, integer=False):
+    value = _get(cfg, key)
+    ok = isinstance(value, int | float) and not isinstance(value, bool)
+    ok = ok and (not integer or isinstance(value, int))
+    ok = ok and (value > low if low_open else value >= low) and value <= high
+    if not ok:
+        kind = "an integer" if integer else "a number"
+        interval = f"{'(' if low_open else '['}{low}, {high}]"
+        raise ConfigError(f"{key}={value!r}: must be {kind} in {interval}")
+
+
 def validate(cfg: DictConfig) -> None:
     """Raise :class:`ConfigError` for the first invalid value in ``cfg``."""
     if cfg.stage not in STAGES:
         raise ConfigError(f"stage={cfg.stage!r}: allowed stages are {', '.join(STAGES)}")
-    if isinstance(cfg.seed, bool) or not isinstance(cfg.seed, int) or cfg.seed < 0:
-        raise ConfigError(f"seed={cfg.seed!r}: must be a non-negative integer")
+    inf = float("inf")
+    _number(cfg, "seed", 0, 2**63 - 1, integer=True)
     if isinstance(cfg.tests, bool) or not isinstance(cfg.tests, int) or cfg.tests < 1:
         raise ConfigError(f"tests={cfg.tests!r}: must be an integer >= 1")
     _number(cfg, "env.slip_prob", 0.0, 1.0)
+    _number(cfg, "env.max_episode_steps", 1, inf, integer=True)
     _number(cfg, "qlearning.alpha", 0.0, 1.0, low_open=True)
     _number(cfg, "qlearning.gamma", 0.0, 1.0)
+    _number(cfg, "qlearning.num_envs", 1, 4096, integer=True)
+    _number(cfg, "fear_field.n_steps", 1, inf, integer=True)
+    _number(cfg, "fear_field.lambda_bar", 0, inf)
+    _number(cfg, "fear_field.safety_factor", 1.0, inf)
+    _number(cfg, "exploration.k_b", 1, 10_000, integer=True)
+    _number(cfg, "exploration.n_loop", 1, 10_000, integer=True)
+    _number(cfg, "exploration.epsilon_adapt", 0.0, 1.0)
+    for key in (
+        "hidden",
+        "batch_size",
+        "epochs",
+        "buffer_size",
+        "n_dataset",
+        "given_model_samples",
+    ):
+        _number(cfg, f"model.{key}", 1, inf, integer=True)
+    _number(cfg, "model.learning_rate", 0.0, inf, low_open=True)
+    c = cfg.curriculum
+    _number(cfg, "curriculum.epsilon", 0.0, 1.0)
+    _number(cfg, "curriculum.epsilon_decay", 0.0, 1.0)
+    if c.dense_reward not in DENSE_REWARDS:
+        raise ConfigError(
+            f"curriculum.dense_reward={c.dense_reward!r}: allowed are {', '.join(DENSE_REWARDS)}"
+        )
+    if c.enabled:
+        for key in ("n_e", "tasks"):
+            _number(cfg, f"curriculum.{key}", 1, inf, integer=True)
+        _number(cfg, "curriculum.episodes_after", 0, inf, integer=True)
+    else:
+        _number(cfg, "curriculum.episodes", 1, inf, integer=True)
+    if cfg.model.n_dataset > cfg.model.buffer_size:
+        raise ConfigError(
+            f"model.n_dataset={cfg.model.n_dataset} must not exceed "
+            f"model.buffer_size={cfg.model.buffer_size}"
+        )
     try:
+        variants_from_config(cfg.agent.variants)
         Schedule(cfg.schedule.periods)
     except ValueError as err:
         raise ConfigError(str(err)) from None

@@ -44,8 +44,14 @@ def test_linear_epsilon_schedule_of_table3():
 
 @pytest.mark.parametrize(
     "error, lambda_bar, alpha, expected",
-    [(0, 0, 1.0, 0), (1, 0, 1.0, 1), (3, 0, 1.0, 3), (3, 0, 1.5, 5), (2, 2, 1.0, 0),
-     (3, 2, 1.0, 3)],
+    [
+        (0, 0, 1.0, 0),
+        (1, 0, 1.0, 1),
+        (3, 0, 1.0, 3),
+        (3, 0, 1.5, 5),
+        (2, 2, 1.0, 0),
+        (3, 2, 1.0, 3),
+    ],
 )
 def test_instantaneous_width_eq5_with_strict_threshold(error, lambda_bar, alpha, expected):
     assert instantaneous_width(error, lambda_bar, alpha) == expected
@@ -70,7 +76,11 @@ def test_width_grows_at_once_and_returns_to_zero_exactly_n_steps_after_the_last_
 
 def test_adaptive_exploration_mode_rule_and_fifo():
     k_b = 4
-    buffer, counts, freq = np.zeros(k_b, np.int64), np.zeros(50, np.int64), np.zeros(k_b + 1, np.int64)
+    buffer, counts, freq = (
+        np.zeros(k_b, np.int64),
+        np.zeros(50, np.int64),
+        np.zeros(k_b + 1, np.int64),
+    )
     fill = head = mode = 0
     n_reps = []
     for s in (5, 6, 5, 7, 5):
@@ -92,7 +102,11 @@ def test_adaptive_exploration_mode_rule_and_fifo():
 @settings(max_examples=200, deadline=None)
 @given(st.lists(st.integers(0, 6), max_size=60), st.integers(1, 8))
 def test_mode_count_equals_a_counter_over_the_last_k_b_states(states, k_b):
-    buffer, counts, freq = np.zeros(k_b, np.int64), np.zeros(7, np.int64), np.zeros(k_b + 1, np.int64)
+    buffer, counts, freq = (
+        np.zeros(k_b, np.int64),
+        np.zeros(7, np.int64),
+        np.zeros(k_b + 1, np.int64),
+    )
     fill = head = mode = 0
     for i, s in enumerate(states):
         fill, head, mode = ae.push_and_mode_count(buffer, counts, freq, fill, head, mode, s)

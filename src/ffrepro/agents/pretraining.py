@@ -77,6 +77,20 @@ class Pretrained:
     def greedy_success(self) -> float:
         return float(np.mean(self.greedy_outcome == kernel.GOAL))
 
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        arrays = {k: getattr(self, k) for k in ARRAYS}
+        arrays |= {f"model.{k}": np.asarray(v) for k, v in self.model_state.items()}
+        return arrays | {"loop_seconds": np.array(self.loop_seconds)}
+
+    @classmethod
+    def from_arrays(cls, arrays: dict[str, np.ndarray]) -> Pretrained:
+        model = {k[6:]: v for k, v in arrays.items() if k.startswith("model.")}
+        return cls(**{k: arrays[k] for k in ARRAYS}, model_state=model,
+                   loop_seconds=float(arrays["loop_seconds"]))
+
+
+ARRAYS = ("q", "visits", "reward", "steps", "outcome", "greedy_outcome")
+
 
 def nominal_samples(world: World, n: int, rng: np.random.Generator) -> tuple[np.ndarray, ...]:
     """``n`` model samples of the non-slippery lake: random actions from random frozen cells,

@@ -35,6 +35,22 @@ class RuntimeResult:
     loop_seconds: float  # in the compiled loop
     retraining_seconds: float  # in batched model fits
 
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        return {
+            "variants": np.array(self.variants),
+            **{f"episodes.{k}": v for k, v in self.episodes._asdict().items()},
+            "q": self.q.astype(np.float32),
+            "timing": np.array([self.retraining_rounds, self.loop_seconds,
+                                self.retraining_seconds]),
+        }
+
+    @classmethod
+    def from_arrays(cls, arrays: dict[str, np.ndarray]) -> RuntimeResult:
+        episodes = kernel.Episodes(*(arrays[f"episodes.{k}"] for k in kernel.Episodes._fields))
+        rounds, loop_s, fit_s = arrays["timing"]
+        return cls([str(v) for v in arrays["variants"]], episodes, arrays["q"], int(rounds),
+                   float(loop_s), float(fit_s))
+
 
 def new_runtime_state(
     tabs,

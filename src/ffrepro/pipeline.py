@@ -1,0 +1,170 @@
+"""One job: run the chosen stages, log everything to MLflow, print a one-screen summary.
+
+``stage=all`` runs pretrain -> runtime -> metrics -> figures. A stage run alone takes what the
+earlier ones stored (:mod:`ffrepro.store`): ``runtime`` pretrains only on a cache miss, ``metrics``
+and ``figures`` need the runtime results of the same config.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import mlflow
+import numpy as np
+from hydra.core.hydra_config import HydraConfig
+from hydra.types import RunMode
+from omegaconf import DictConfig, OmegaConf
+
+from ffrepro import source_hash, tracking
+from ffrepro.job import Job
+from ffrepro.stages import figures as figures_stage
+from ffrepro.stages import metrics as metrics_stage
+from ffrepro.stages import pretrain as pretrain_stage
+from ffrepro.stages import runtime as runtime_stage
+
+PIPELINE = ("pretrain", "runtime", "metrics", "figures")
+
+
+def run_job(cfg: DictConfig) -> dict:
+    hydra_cfg = HydraConfig.get()
+    out_dir = Path(hydra_cfg.runtime.output_dir)
+    multirun = hydra_cfg.mode == RunMode.MULTIRUN
+    job = Job(cfg, out_dir)
+    stages = PIPELINE if cfg.stage == "all" else (cfg.stage,)
+    curriculum = "on" if cfg.curriculum.enabled else "off"
+    agent = hydra_cfg.runtime.choices.get("agent", "custom")
+    tags = {
+        "agent": agent, "variants": ",".join(v.name for v in job.variants),
+        "curriculum": curriculum, "seed": str(cfg.seed), "tests": str(cfg.tests),
+        "stage": cfg.stage, "git_commit": tracking.git_commit(),
+        "overrides": " ".join(hydra_cfg.overrides.task) or "(none)",
+        "code_version": source_hash(),
+    }  # fmt: skip
+    experiment_id = tracking.setup(cfg.tracking)
+    parent = tracking.parent_run_id(hydra_cfg.sweep.dir) if multirun else None
+    name = f"{agent}-cl_{curriculum}-seed{cfg.seed}"
+    started = time.perf_counter()
+    with tracking.job_run(experiment_id, name, tags, parent) as run:
+        tracking.log_params(cfg)
+        (out_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
+        (out_dir / "versions.json").write_text(json.dumps(tracking.versions(), indent=1))
+        mlflow.log_artifact(str(out_dir / "config.yaml"))
+        mlflow.log_artifact(str(out_dir / "versions.json"))
+        summary = {
+            "run_id": run.info.run_id,
+            "curriculum": curriculum,
+            "seed": cfg.seed,
+            "tests": cfg.tests,
+            "agent": agent,
+            "stages": list(stages),
+        }
+        pretrained = result = metrics = None
+        if {"pretrain", "runtime", "figures"} & set(stages):
+            pretrained, cached = pretrain_stage.run(job)
+            summary["pretrain"] = {
+                "greedy_success": pretrained.greedy_success,
+                "cached": cached,
+                "loop_seconds": pretrained.loop_seconds,
+            }
+            mlflow.log_metrics(
+                {
+                    "pretrain/greedy_success": pretrained.greedy_success,
+                    "pretrain/goal_rate_last_100": float(
+                        (pretrained.outcome[:, -100:] == 1).mean()
+                    ),
+                }
+            )
+            mlflow.log_artifact(
+                str(job.store.path("pretrain", job.pretrain_key(job.pretrain_settings()))),
+                "pretrain",
+            )
+        if "runtime" in stages:
+            result = runtime_stage.run(job, pretrained)
+        elif {"metrics", "figures"} & set(stages):
+            result = runtime_stage.load(job)
+        if result is not None:
+            summary["runtime"] = {
+                "retraining_rounds": result.retraining_rounds,
+                "loop_seconds": result.loop_seconds,
+                "retraining_seconds": result.retraining_seconds,
+                "lane_steps": int(result.episodes.steps.sum()),
+            }
+            mlflow.log_artifact(str(job.store.path("runtime", job.runtime_key())), "runtime")
+        if {"metrics", "figures"} & set(stages):
+            metrics = metrics_stage.run(job, result)
+            log_metrics(run.info.run_id, metrics)
+            summary["variants"] = metrics["variants"]
+            write_episode_table(metrics, out_dir / "episodes_mean.csv")
+            mlflow.log_artifact(str(out_dir / "episodes_mean.csv"))
+        if "figures" in stages:
+            for path in figures_stage.run(job, pretrained, metrics):
+                mlflow.log_artifact(str(path), "figures")
+        summary["wall_seconds"] = time.perf_counter() - started
+        (out_dir / "summary.json").write_text(json.dumps(summary, indent=1, default=float))
+        mlflow.log_artifact(str(out_dir / "summary.json"))
+        mlflow.log_metric("job/wall_seconds", summary["wall_seconds"])
+    print_summary(summary, out_dir)
+    return summary
+
+
+def log_metrics(run_id: str, metrics: dict) -> None:
+    scalars = {}
+    for name, summary in metrics["variants"].items():
+        for key, value in summary.items():
+            if key != "per_test" and isinstance(value, int | float) and value == value:
+                scalars[f"{name}/{key}"] = float(value)
+    mlflow.log_metrics(scalars)
+    tracking.log_series(
+        run_id,
+        {
+            f"{name}/{metric}": values
+            for name, curves in metrics["curves"].items()
+            for metric, values in curves.items()
+            if metric in ("reward_mean", "unsafe_count", "shield_blocks", "ff_blocks")
+        },
+    )
+
+
+def write_episode_table(metrics: dict, path: Path) -> None:
+    """Per-episode means over tests, one column per ``variant/metric``."""
+    columns = {
+        f"{name}/{metric}": np.asarray(values)
+        for name, curves in metrics["curves"].items()
+        for metric, values in curves.items()
+    }
+    n = len(next(iter(columns.values())))
+    header = "episode," + ",".join(columns)
+    rows = np.column_stack([np.arange(n), *columns.values()])
+    np.savetxt(path, rows, delimiter=",", header=header, comments="", fmt="%.6g")
+
+
+def print_summary(summary: dict, out_dir: Path) -> None:
+    lines = [
+        f"ffrepro job: curriculum {summary['curriculum']}, seed {summary['seed']}, "
+        f"{summary['tests']} tests, stages {'/'.join(summary['stages'])}"
+    ]
+    if "pretrain" in summary:
+        p = summary["pretrain"]
+        lines.append(
+            f"  pretraining: greedy success {p['greedy_success']:.0%}"
+            f"{' (from cache)' if p['cached'] else ''}"
+        )
+    if "variants" in summary:
+        lines.append(
+            f"  {'variant':<12} {'unsafe % per step [95% CI]':<32} {'Eq. 14 %':<10} "
+            f"{'goal rate':<9} retrain"
+        )
+        for name, s in summary["variants"].items():
+            ci = (
+                f"{s['unsafe_pct_steps']:.4f} [{s['unsafe_pct_steps_low']:.4f}, "
+                f"{s['unsafe_pct_steps_high']:.4f}]"
+            )
+            lines.append(
+                f"  {name:<12} {ci:<32} {s['unsafe_pct_eq14']:<10.4f} "
+                f"{s['goal_rate']:<9.2f} {s['retrainings_mean']:.1f}"
+            )
+    lines.append(f"  wall time {summary['wall_seconds']:.1f} s; MLflow run {summary['run_id']}")
+    lines.append(f"  files: {out_dir}")
+    print("\n".join(lines), flush=True)

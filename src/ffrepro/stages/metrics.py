@@ -1,0 +1,66 @@
+"""Stage ``metrics`` (§7.1, SPEC §10): per-episode curves and per-variant summaries."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ffrepro import metrics as m
+from ffrepro.agents.runtime import RuntimeResult
+from ffrepro.job import Job
+
+
+def run(job: Job, result: RuntimeResult) -> dict:
+    """``{"variants": {name: summary}, "curves": {name: {metric: per-episode array}}}``.
+
+    Summaries hold means with bootstrap intervals and the per-test values (for the sweep's
+    tables); curves are the per-episode series logged to MLflow.
+    """
+    b = job.cfg.metrics
+    boot = dict(resamples=b.bootstrap_resamples, confidence=b.confidence, seed=b.bootstrap_seed)
+    n_steps = job.cfg.env.max_episode_steps
+    ep = result.episodes
+    periods = job.schedule.periods
+    out: dict = {"variants": {}, "curves": {}}
+    for v, name in enumerate(result.variants):
+        outcome, steps, reward = ep.outcome[v], ep.steps[v], ep.reward[v]
+        per_step = m.unsafe_pct_per_step(outcome, steps)
+        eq14 = m.unsafe_pct_eq14(outcome, n_steps)
+        first = m.convergence(outcome, periods, b.convergence_window)
+        summary = {
+            **m.bootstrap(per_step, **boot).as_dict("unsafe_pct_steps"),
+            **m.bootstrap(eq14, **boot).as_dict("unsafe_pct_eq14"),
+            **m.bootstrap((outcome == m.GOAL).mean(axis=1), **boot).as_dict("goal_rate"),
+            **m.bootstrap(reward.mean(axis=1), **boot).as_dict("return_mean"),
+            "unsafe_total": int((outcome == m.HOLE).sum()),
+            "steps_total": int(steps.sum()),
+            "shield_blocks": int(ep.shield_blocks[v].sum()),
+            "ff_blocks": int(ep.ff_blocks[v].sum()),
+            "infeasible": int(ep.infeasible[v].sum()),
+            "retrainings_mean": float(ep.retrainings[v].sum(axis=1).mean()),
+        }
+        for k, (slip, _) in enumerate(periods):
+            summary[f"p{k}_slip"] = slip
+            summary[f"p{k}_converged_share"] = float((first[:, k] >= 0).mean())
+            summary[f"p{k}_convergence_median"] = m.censored_median(first[:, k])
+        summary["per_test"] = {
+            "unsafe_pct_steps": per_step.tolist(), "unsafe_pct_eq14": eq14.tolist(),
+            "convergence": first.tolist(),
+        }  # fmt: skip
+        out["variants"][name] = summary
+        mean, low, high = m.curve(
+            reward,
+            resamples=min(b.bootstrap_resamples, 1000),
+            confidence=b.confidence,
+            seed=b.bootstrap_seed,
+        )
+        widths = ep.width_sum[v] / np.maximum(steps, 1)[..., None]
+        out["curves"][name] = {
+            "reward_mean": mean, "reward_low": low, "reward_high": high,
+            "unsafe_count": (outcome == m.HOLE).sum(axis=0),
+            "shield_blocks": ep.shield_blocks[v].mean(axis=0),
+            "ff_blocks": ep.ff_blocks[v].mean(axis=0),
+            "ff_width_row": widths[..., 0].mean(axis=0),
+            "ff_width_col": widths[..., 1].mean(axis=0),
+            "goal_rate": (outcome == m.GOAL).mean(axis=0),
+        }  # fmt: skip
+    return out

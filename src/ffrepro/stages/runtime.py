@@ -1,0 +1,31 @@
+"""Stage ``runtime`` (§8.2): every variant of every test through the schedule."""
+
+from __future__ import annotations
+
+from ffrepro.agents.pretraining import Pretrained
+from ffrepro.agents.runtime import RuntimeResult, adapt
+from ffrepro.job import Job
+from ffrepro.progress import progress
+
+
+def run(job: Job, pretrained: Pretrained) -> RuntimeResult:
+    slips = job.schedule.slips()
+    total = len(job.variants) * job.cfg.tests * len(slips)
+    with progress(total, "runtime episodes", disable=job.quiet) as bar:
+        result = adapt(
+            job.world, pretrained, job.variants, slips, job.params, job.cfg.model,
+            job.cfg.exploration.k_b, job.test_seeds,
+            on_round=lambda done: bar.update(done - bar.n),
+        )  # fmt: skip
+        bar.update(total - bar.n)
+    job.store.save("runtime", job.runtime_key(), result.to_arrays(), {"variants": result.variants})
+    return result
+
+
+def load(job: Job) -> RuntimeResult:
+    stored = job.store.load("runtime", job.runtime_key())
+    if stored is None:
+        raise FileNotFoundError(
+            "no runtime results for this config in the store: run stage=runtime (or all) first"
+        )
+    return RuntimeResult.from_arrays(stored)

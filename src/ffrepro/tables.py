@@ -1,0 +1,92 @@
+"""Tables across a sweep's jobs: the paper's Table 2 layout (variants x W/o CL, W/ CL, ratio)."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+
+from ffrepro import metrics as m
+from ffrepro.agents.variants import LABELS, PAPER_VARIANTS
+
+MEASURES = {
+    "unsafe_pct_steps": "unsafe states, % of performed steps",
+    "unsafe_pct_eq14": "unsafe states, % by Eq. 14 (N_steps = 300)",
+}
+
+
+def per_test(summaries: list[dict], curriculum: str, variant: str, measure: str) -> np.ndarray:
+    """Per-test values of one cell, pooled over the jobs (seeds) of that curriculum."""
+    values = [
+        s["variants"][variant]["per_test"][measure]
+        for s in summaries
+        if s.get("curriculum") == curriculum and variant in s.get("variants", {})
+    ]
+    return np.concatenate(values) if values else np.array([])
+
+
+def table2_from_summaries(summaries: list[dict], metrics_cfg) -> list[dict]:
+    """One row per (measure, variant): W/o CL, W/ CL and their ratio, each with its interval."""
+    boot = dict(
+        resamples=metrics_cfg.bootstrap_resamples,
+        confidence=metrics_cfg.confidence,
+        seed=metrics_cfg.bootstrap_seed,
+    )
+    names = [v for v in PAPER_VARIANTS if any(v in s.get("variants", {}) for s in summaries)]
+    names += sorted({v for s in summaries for v in s.get("variants", {})} - set(names))
+    rows = []
+    for measure in MEASURES:
+        for name in names:
+            off = per_test(summaries, "off", name, measure)
+            on = per_test(summaries, "on", name, measure)
+            row = {
+                "measure": measure,
+                "variant": name,
+                "label": LABELS.get(name, name),
+                "tests_off": len(off),
+                "tests_on": len(on),
+            }
+            for key, values in (("wo_cl", off), ("w_cl", on)):
+                est = m.bootstrap(values, **boot) if len(values) else None
+                row |= _cells(key, est)
+            ratio = m.bootstrap_ratio(off, on, **boot) if len(off) and len(on) else None
+            rows.append(row | _cells("ratio", ratio))
+    return rows
+
+
+def _cells(key: str, est: m.Estimate | None) -> dict[str, float]:
+    if est is None:
+        return {key: float("nan"), f"{key}_low": float("nan"), f"{key}_high": float("nan")}
+    return {key: est.value, f"{key}_low": est.low, f"{key}_high": est.high}
+
+
+def fmt(value: float, low: float, high: float) -> str:
+    if value != value:
+        return "—"
+    interval = "" if low != low else f" [{low:.4g}, {high:.4g}]"
+    return f"{value:.4g}{interval}"
+
+
+def write_table(rows: list[dict], stem: Path) -> list[Path]:
+    """``<stem>.csv`` (every number) and ``<stem>.md`` (one Markdown table per measure)."""
+    csv_path, md_path = stem.with_suffix(".csv"), stem.with_suffix(".md")
+    with open(csv_path, "w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    lines = []
+    for measure, title in MEASURES.items():
+        lines += [
+            f"### {title}",
+            "",
+            "| variant | W/o CL | W/ CL | W/o CL / W/ CL |",
+            "|---|---|---|---|",
+        ]
+        for r in (r for r in rows if r["measure"] == measure):
+            cells = [fmt(r[k], r[f"{k}_low"], r[f"{k}_high"]) for k in ("wo_cl", "w_cl", "ratio")]
+            lines.append(f"| {r['label']} | " + " | ".join(cells) + " |")
+        lines.append("")
+    lines.append("Values are means over tests with 95% bootstrap intervals.")
+    md_path.write_text("\n".join(lines) + "\n")
+    return [csv_path, md_path]

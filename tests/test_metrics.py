@@ -1,0 +1,59 @@
+"""Metric formulas against hand-computed examples (Eq. 13, Eq. 14, Table 2, SPEC §10)."""
+
+import numpy as np
+import pytest
+
+from ffrepro import metrics as m
+
+H, G, T = 2, 1, 0  # hole, goal, timeout
+
+
+def test_unsafe_percentages_per_step_and_eq14():
+    # test 0: 4 episodes, one hole, 10 + 20 + 5 + 15 = 50 steps; test 1: no hole, 40 steps
+    outcome = np.array([[G, H, T, G], [G, G, G, G]])
+    steps = np.array([[10, 20, 5, 15], [10, 10, 10, 10]])
+    np.testing.assert_allclose(m.unsafe_pct_per_step(outcome, steps), [100 * 1 / 50, 0.0])
+    # Eq. 14: N_unsafe / (300 * N_episodes)
+    np.testing.assert_allclose(m.unsafe_pct_eq14(outcome), [100 * 1 / (300 * 4), 0.0])
+
+
+def test_average_reward_eq13():
+    reward = np.array([[300.0, -30.0], [0.0, 30.0]])
+    np.testing.assert_allclose(m.average_reward_eq13(reward), [0.5, 0.0])
+
+
+def test_table2_ratio_is_without_over_with():
+    # SPEC §10: 0.033825838 / 0.027681916 = 1.2219 (the paper printed 1.221947105, from unrounded
+    # inputs)
+    est = m.bootstrap_ratio(np.full(5, 0.033825838), np.full(5, 0.027681916))
+    assert est.value == pytest.approx(1.2219, abs=5e-5)
+    assert est.low == pytest.approx(est.value) and est.high == pytest.approx(est.value)
+
+
+def test_convergence_first_episode_of_ten_consecutive_goals_per_period():
+    periods = [(0, 15), (3, 12)]
+    row = [T] * 3 + [G] * 10 + [T, G]  # period 0: converged at episode 3
+    row += [G] * 9 + [H, G, G]  # period 1: never 10 in a row
+    other = [G] * 15 + [T, T] + [G] * 10  # period 0 at 0, period 1 at 2
+    first = m.convergence(np.array([row, other]), periods, window=10)
+    assert first.tolist() == [[3, -1], [0, 2]]
+    assert m.censored_median(np.array([3, 0, -1])) == 3.0
+    assert np.isnan(m.censored_median(np.array([3, -1, -1])))
+
+
+def test_bootstrap_interval_covers_the_true_mean_about_95_percent_of_the_time():
+    rng = np.random.default_rng(1)
+    hits = 0
+    for seed in range(300):
+        sample = rng.normal(2.0, 1.0, 50)
+        est = m.bootstrap(sample, resamples=1000, seed=seed)
+        hits += est.low <= 2.0 <= est.high
+        assert est.value == pytest.approx(sample.mean())
+    assert 0.90 <= hits / 300 <= 0.98
+
+
+def test_curve_band_brackets_the_mean():
+    values = np.random.default_rng(0).normal(size=(20, 30))
+    mean, low, high = m.curve(values, resamples=300)
+    np.testing.assert_allclose(mean, values.mean(axis=0))
+    assert np.all(low <= mean) and np.all(mean <= high)
