@@ -11,13 +11,20 @@ defaults:
   - experiment: paper
   - debug: null
 
-stage: all            # all = pretrain -> runtime -> metrics -> figures; or one of them; or map
+stage: all            # all = pretrain -> runtime -> metrics -> figures; one of them; report; map
 seed: 0               # master seed: every test's seed derives from it
 tests: 50             # N_tests, independent repetitions per job (§7.1)
 
 paths:
   # content-addressed results: the pretraining cache and what each stage leaves for the next
   store: ${oc.env:FFREPRO_STORE,${hydra:runtime.cwd}/.ffrepro}
+
+report:               # the sweep's report (reports/<name>/), SPEC §10-11
+  dir: ${hydra:runtime.cwd}/reports
+  name: null                     # default: the sweep's folder name (date_time)
+  sweep: latest                  # stage=report: latest, an MLflow parent run id, or a sweep folder
+  fig8_forms: [none, eq15]       # extra dense-reward forms the curriculum-off job pretrains for Fig. 8
+  fig9_episodes_per_period: 60   # length of each period of the Fig. 9 trace run
 
 metrics:              # SPEC §10
   convergence_window: 10         # w consecutive goal episodes = converged

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Install ffrepro, then run the main job with the paper's settings. Extra arguments go to Hydra.
+# Install ffrepro, then run the paper's experiment: 4 variants x curriculum on/off, 50 tests each,
+# on the 100 x 100 lake (about a minute and a half on 2 cores). Extra arguments go to Hydra.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 python -m pip install --quiet --disable-pip-version-check -e .
-python -m ffrepro "$@"
+python -m ffrepro -m agent=all curriculum=on,off "$@"

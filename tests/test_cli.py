@@ -86,3 +86,18 @@ def test_bad_map_file_names_file_and_line(tmp_path):
     out = run_cli(f"env.map={bad}", f"hydra.run.dir={tmp_path}/run", cwd=tmp_path)
     assert out.returncode == 2
     assert f"{bad}:2: unknown letter 'Q'" in out.stderr
+
+
+def test_unknown_agent_names_the_group_and_its_options(tmp_path):
+    out = run_cli("agent=nope", f"hydra.run.dir={tmp_path}/run", cwd=tmp_path)
+    assert out.returncode != 0
+    assert "agent/nope" in out.stderr and "Available options in 'agent'" in out.stderr
+    for name in ("all", "q", "shielded", "fear_field", "adaptive"):
+        assert name in out.stderr
+
+
+def test_a_variant_with_fear_field_but_no_shield_is_rejected(tmp_path):
+    out = run_cli("agent=q", "agent.variants.q.fear_field=true", f"hydra.run.dir={tmp_path}/r",
+                  cwd=tmp_path)
+    assert out.returncode == 2
+    assert "agent.variants.q: fear_field needs shield" in out.stderr

@@ -1,5 +1,6 @@
 """End to end: the smoke sweep in MLflow, the pretraining cache, stages alone, launchers."""
 
+import csv
 import json
 import math
 import os
@@ -88,7 +89,7 @@ def test_smoke_sweep_records_parent_children_metrics_and_artifacts(tmp_path):
             assert name in files
         assert any(f.startswith("runtime/") and f.endswith(".npz") for f in files)
         assert any(f.startswith("pretrain/") and f.endswith(".npz") for f in files)
-    assert {"table2.csv", "table2.md"} <= artifact_paths(client, parent)
+    assert {"report/table2.csv", "report/summary.md"} <= artifact_paths(client, parent)
 
 
 def test_pretraining_is_cached_across_jobs_and_later_stages_read_the_store(tmp_path):
@@ -134,3 +135,40 @@ def test_launchers_give_the_numbers_of_the_basic_launcher(tmp_path, launcher):
     assert numbers(basic) == numbers(other)
     assert len(numbers(basic)) == 2
     assert summaries(other)[0]["pretrain"]["cached"] is False
+
+
+REPORT_FILES = (
+    "table2.csv",
+    "table2.md",
+    "convergence.csv",
+    "convergence.md",
+    "fig8.png",
+    "fig9.png",
+    "fig10.png",
+    "fig11.png",
+    "summary.md",
+)
+
+
+def test_the_sweep_report_has_every_file_with_finite_numbers_and_rebuilds_on_demand(tmp_path):
+    ffrepro("-m", "experiment=smoke", "report.name=smoke", cwd=tmp_path)
+    out = tmp_path / "reports" / "smoke"
+    for name in REPORT_FILES:
+        assert (out / name).stat().st_size > 100, name
+    with open(out / "table2.csv") as handle:
+        rows = list(csv.DictReader(handle))
+    assert {r["variant"] for r in rows} == {"q", "shielded", "fear_field", "adaptive"}
+    for r in rows:  # W/o CL and W/ CL cells are finite numbers; a ratio may be undefined (0 / 0)
+        for key in ("wo_cl", "wo_cl_low", "wo_cl_high", "w_cl", "w_cl_low", "w_cl_high"):
+            assert math.isfinite(float(r[key]))
+    summary = (out / "summary.md").read_text()
+    for claim in ("H1", "H2", "H3", "H4", "5.54"):
+        assert claim in summary
+    # on demand, from MLflow's latest sweep, into another folder
+    (out / "summary.md").unlink()
+    again = ffrepro("stage=report", "report.name=again", cwd=tmp_path)
+    assert "report of" in again.stdout
+    assert (tmp_path / "reports" / "again" / "summary.md").exists()
+    client, runs = runs_of(tmp_path)
+    parent = next(r for r in runs if r.data.tags.get("kind") == "sweep")
+    assert "report/summary.md" in artifact_paths(client, parent.info.run_id)

@@ -25,9 +25,10 @@ def main(cfg: DictConfig) -> None:
         map_stage.run(cfg.env.map, Path(HydraConfig.get().runtime.output_dir))
         return
     from ffrepro.pipeline import run_job
+    from ffrepro.sweep import report_on_demand
 
     try:
-        run_job(cfg)
+        report_on_demand(cfg) if cfg.stage == "report" else run_job(cfg)
     except FileNotFoundError as err:  # a stage run alone without what it reads
         print(f"ffrepro: {err}", file=sys.stderr)
         sys.exit(1)

@@ -9,7 +9,7 @@ from ffrepro.envs.lake import DENSE_REWARDS
 from ffrepro.envs.maps import MapError, load_map
 from ffrepro.envs.schedule import Schedule
 
-STAGES = ("all", "pretrain", "runtime", "metrics", "figures", "map")
+STAGES = ("all", "pretrain", "runtime", "metrics", "figures", "report", "map")
 
 
 class ConfigError(ValueError):

@@ -131,11 +131,12 @@ def allowed(shield_ok, ff_ok):
 
 
 def run_robot(holes, q, cells, variant, slips, prm, rng_state, model=None, lane=0,
-              buffer_size=1000, k_b=20):
+              buffer_size=1000, k_b=20, trace=None):
     """One runtime robot through the per-episode slip levels (SPEC §9). ``q`` is updated in place;
     ``cells`` (4 ints) is the model's prediction, refreshed from ``model`` after each retraining.
     Returns per-episode lists (reward, steps, outcome, shield blocks, FF blocks, infeasible,
-    width sums, retrainings)."""
+    width sums, retrainings). With a ``trace`` list, every step appends
+    ``(episode, row, col, proposal, action, blocked_by, d_row, d_col)`` to it (Fig. 9)."""
     checker = Checker(holes)
     height, width = holes.shape
     goal = (height - 1, width - 1)
@@ -148,7 +149,7 @@ def run_robot(holes, q, cells, variant, slips, prm, rng_state, model=None, lane=
     records = {k: [] for k in ("reward", "steps", "outcome", "shield_blocks", "ff_blocks",
                                "infeasible", "width_sum", "retrainings")}
     widths = [0, 0]
-    for slip in slips:
+    for episode, slip in enumerate(slips):
         r, c = 0, 0
         visited: deque = deque(maxlen=k_b)
         epsilon = 0.0
@@ -160,6 +161,8 @@ def run_robot(holes, q, cells, variant, slips, prm, rng_state, model=None, lane=
             proposal = propose(q[s], epsilon, rng)
             shield_ok, ff_ok = checker.check(r, c, cells, d_row, d_col, shield, ff)
             a, blocked_by, infeasible = choose(q[s], proposal, shield_ok, ff_ok, rng)
+            if trace is not None:
+                trace.append((episode, r, c, proposal, a, blocked_by, d_row, d_col))
             out = slide(holes, goal, r, c, a, cells_to_move(slip, prm.slip_prob, rng))
             s2 = out.row * width + out.col
             if shield:

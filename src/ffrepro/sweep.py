@@ -1,9 +1,8 @@
-"""The sweep's end (issue 4, item 5): a Hydra callback that opens the parent MLflow run and, when
-all jobs are done, builds the comparison across them (the paper's Table 2 layout) into it."""
+"""The sweep's start and end: a Hydra callback that opens the parent MLflow run and, when all
+jobs are done, builds the report across them (:mod:`ffrepro.report`) into it."""
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -13,14 +12,65 @@ from hydra.experimental.callback import Callback
 from mlflow.tracking import MlflowClient
 from omegaconf import DictConfig
 
-from ffrepro import tracking
-from ffrepro.tables import table2_from_summaries, write_table
+from ffrepro import report, tracking
 
 
 def _hydra_config(config: DictConfig) -> None:
     """Make ``${hydra:...}`` interpolations resolvable in the sweep-level callbacks."""
     if not HydraConfig.initialized():
         HydraConfig.instance().set_config(config)
+
+
+def report_dir(config: DictConfig, sweep_dir: Path) -> Path:
+    name = config.report.name or "_".join(sweep_dir.parts[-2:])
+    return Path(config.report.dir) / name
+
+
+def build_and_log(config: DictConfig, sweep_dir: Path, run_id: str) -> Path:
+    """Build the sweep's report and attach it to its parent run."""
+    out = report_dir(config, sweep_dir)
+    client = MlflowClient()
+    for path in report.build(sweep_dir, out, config.metrics, config.report):
+        client.log_artifact(run_id, str(path), "report")
+    return out
+
+
+def find_sweep(config: DictConfig) -> tuple[Path, str | None]:
+    """``report.sweep``: ``latest`` (the newest parent run), a parent run id or a sweep folder."""
+    wanted = str(config.report.sweep)
+    client = MlflowClient()
+    if Path(wanted).is_dir():
+        return Path(wanted), tracking.parent_run_id(wanted)
+    if wanted == "latest":
+        experiment = client.get_experiment_by_name(config.tracking.experiment)
+        runs = [] if experiment is None else client.search_runs(
+            [experiment.experiment_id], "tags.kind = 'sweep'", order_by=["start_time DESC"],
+            max_results=1,
+        )  # fmt: skip
+        if not runs:
+            raise FileNotFoundError("no sweep in MLflow yet: run a multirun (-m) first")
+        run = runs[0]
+    else:
+        try:
+            run = client.get_run(wanted)
+        except Exception:
+            raise FileNotFoundError(
+                f"report.sweep={wanted!r}: not a sweep folder nor an MLflow run id"
+            ) from None
+    return Path(run.data.tags["sweep_dir"]), run.info.run_id
+
+
+def report_on_demand(config: DictConfig) -> Path:
+    """``stage=report``: build (again) the report of a finished sweep."""
+    tracking.setup(config.tracking)
+    sweep_dir, run_id = find_sweep(config)
+    if run_id is None:
+        out = report_dir(config, sweep_dir)
+        report.build(sweep_dir, out, config.metrics, config.report)
+    else:
+        out = build_and_log(config, sweep_dir, run_id)
+    print(f"report of {sweep_dir} in {out}")
+    return out
 
 
 class SweepCallback(Callback):
@@ -44,15 +94,12 @@ class SweepCallback(Callback):
         if run_id is None:
             return
         tracking.setup(config.tracking)
-        summaries = [json.loads(p.read_text()) for p in sorted(sweep_dir.glob("*/summary.json"))]
         client = MlflowClient()
-        if any("variants" in s for s in summaries):
-            table = table2_from_summaries(summaries, config.metrics)
-            for path in write_table(table, sweep_dir / "table2"):
-                client.log_artifact(run_id, str(path))
-            print(f"sweep: Table 2 in {sweep_dir / 'table2.md'}")
-        client.set_terminated(run_id, "FINISHED" if summaries else "FAILED")
-        print(f"sweep: {len(summaries)} jobs, MLflow parent run {run_id}")
+        if config.stage in ("all", "metrics", "figures") and any(sweep_dir.glob("*/curves.npz")):
+            out = build_and_log(config, sweep_dir, run_id)
+            print(f"sweep: report in {out}")
+        client.set_terminated(run_id, "FINISHED")
+        print(f"sweep: MLflow parent run {run_id}")
 
     def on_job_end(self, config: DictConfig, job_return: JobReturn, **kwargs: Any) -> None:
         """A failed job fails the sweep's parent run at once (the sweep stops there)."""

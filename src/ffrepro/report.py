@@ -1,0 +1,479 @@
+"""Stage ``report``: the paper's tables and figures from a sweep, our numbers beside the paper's.
+
+Built at the end of every multirun (:mod:`ffrepro.sweep`) and on demand with
+``python -m ffrepro stage=report [report.sweep=latest|<parent run id>|<sweep folder>]``, into
+``reports/<name>/``: Table 2 (both normalisations), the convergence table, Fig. 8, 9, 10, 11 and
+``summary.md``, which judges each claim of the paper (SPEC §11) on our numbers.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from omegaconf import DictConfig, OmegaConf
+
+from ffrepro import metrics as m
+from ffrepro import plots
+from ffrepro.agents.shield import predicted_cells
+from ffrepro.agents.variants import LABELS, PAPER_VARIANTS, variants_from_config
+from ffrepro.envs.lake import ACTION_DELTAS
+from ffrepro.safety import fear_field_mask
+from ffrepro.tables import fmt, table2_from_summaries, write_table
+
+# SPEC §11: the paper's Table 2 (unsafe states, % of performed steps).
+PAPER_TABLE2 = {
+    "q": (0.033825838, 0.027681916, 1.221947105),
+    "shielded": (0.001417385, 0.003035718, 0.466902606),
+    "fear_field": (1.65895e-05, 0.002573397, 0.006446548),
+    "adaptive": (0.000411926, 0.00054812, 0.751524876),
+}
+PAPER_ADAPTIVE_FACTOR = 5.54  # "with CL its unsafe rate is 5.54 times lower than the shield's"
+
+
+@dataclass
+class JobData:
+    folder: Path
+    summary: dict
+    cfg: DictConfig
+    curves: dict[str, dict[str, np.ndarray]]
+    fig8: dict[str, tuple[np.ndarray, float]]
+
+    @property
+    def curriculum(self) -> str:
+        return self.summary["curriculum"]
+
+
+def load_jobs(sweep_dir: Path) -> list[JobData]:
+    jobs = []
+    for path in sorted(sweep_dir.glob("*/summary.json")):
+        folder = path.parent
+        summary = json.loads(path.read_text())
+        if "variants" not in summary or not (folder / "curves.npz").exists():
+            continue
+        with np.load(folder / "curves.npz") as data:
+            curves: dict[str, dict[str, np.ndarray]] = {}
+            for key in data.files:
+                name, metric = key.split("|")
+                curves.setdefault(name, {})[metric] = data[key]
+        with np.load(folder / "fig8.npz") as data:
+            fig8 = {k.split("|", 1)[1]: (data[k], float(data[k.replace("visits|", "success|")]))
+                    for k in data.files if k.startswith("visits|")}  # fmt: skip
+        jobs.append(JobData(folder, summary, OmegaConf.load(folder / "config.yaml"), curves, fig8))
+    if not jobs:
+        raise FileNotFoundError(f"no finished jobs with results in {sweep_dir}")
+    return sorted(jobs, key=lambda j: (j.curriculum, j.summary["seed"]))
+
+
+def first_job(jobs: list[JobData], curriculum: str) -> JobData | None:
+    return next((j for j in jobs if j.curriculum == curriculum), None)
+
+
+def convergence_rows(jobs: list[JobData]) -> list[dict]:
+    """Per variant, curriculum and period: censored median episodes to converge, share converged
+    (pooled over the jobs' tests)."""
+    rows = []
+    for curriculum in ("off", "on"):
+        group = [j for j in jobs if j.curriculum == curriculum]
+        if not group:
+            continue
+        periods = [tuple(p) for p in group[0].cfg.schedule.periods]
+        names = list(group[0].summary["variants"])
+        for name in names:
+            first = np.concatenate([np.array(j.summary["variants"][name]["per_test"]["convergence"])
+                                    for j in group])  # fmt: skip
+            for k, (slip, length) in enumerate(periods):
+                rows.append({
+                    "variant": name, "label": LABELS.get(name, name), "curriculum": curriculum,
+                    "period": k, "slip": slip, "episodes": length,
+                    "median_episodes_to_converge": m.censored_median(first[:, k]),
+                    "share_converged": float((first[:, k] >= 0).mean()), "tests": len(first),
+                })  # fmt: skip
+    return rows
+
+
+def write_convergence(rows: list[dict], stem: Path) -> list[Path]:
+    csv_path, md_path = stem.with_suffix(".csv"), stem.with_suffix(".md")
+    with open(csv_path, "w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    periods = sorted({(r["period"], r["slip"]) for r in rows})
+    head = " | ".join(f"P{k} (slip {s})" for k, s in periods)
+    lines = ["Median episodes to converge (10 goal episodes in a row) / share of tests that "
+             "converged, per period. '—': fewer than half of the tests converged.", "",
+             f"| variant | CL | {head} |", "|---|---|" + "---|" * len(periods)]  # fmt: skip
+    for name, curriculum in dict.fromkeys((r["variant"], r["curriculum"]) for r in rows):
+        cells = []
+        for k, _ in periods:
+            r = next(x for x in rows if (x["variant"], x["curriculum"], x["period"]) ==
+                     (name, curriculum, k))  # fmt: skip
+            med = r["median_episodes_to_converge"]
+            cells.append(f"{'—' if med != med else f'{med:.0f}'} / {r['share_converged']:.0%}")
+        lines.append(f"| {LABELS.get(name, name)} | {curriculum} | " + " | ".join(cells) + " |")
+    md_path.write_text("\n".join(lines) + "\n")
+    return [csv_path, md_path]
+
+
+def fig8(jobs: list[JobData], path: Path) -> Path | None:
+    panels = []
+    off, on = first_job(jobs, "off"), first_job(jobs, "on")
+    holes = None
+    for job in (off, on):
+        if job is None:
+            continue
+        from ffrepro.envs.maps import holes_of, load_map
+
+        holes = holes_of(load_map(job.cfg.env.map))
+        order = sorted(job.fig8, key=lambda label: ("potential" in label, "eq15" in label))
+        for label in order:
+            visits, success = job.fig8[label]
+            panels.append((f"{label}\ngreedy success {success:.0%}",
+                           plots.visit_heatmap(visits, holes)))  # fmt: skip
+    if not panels:
+        return None
+    return plots.heatmaps(panels, path, "Fig. 8: visits during pretraining (normalised; holes = 1)")
+
+
+def fig10_11(jobs: list[JobData], out: Path) -> list[Path]:
+    on, off = first_job(jobs, "on"), first_job(jobs, "off")
+    ref = on or off
+    periods = [tuple(p) for p in ref.cfg.schedule.periods]
+    names = list(ref.curves)
+    panels = []
+    for name in names:
+        lines = [
+            (lab, j.curves[name], style)
+            for lab, j, style in (("with CL", on, "-"), ("without CL", off, "--"))
+            if j and name in j.curves
+        ]
+        panels.append((LABELS.get(name, name), lines))
+    paths = [
+        plots.reward_curves(
+            panels,
+            periods,
+            out / "fig10.png",
+            f"Fig. 10: mean cumulative reward per episode "
+            f"({ref.summary['tests']} tests, seed {ref.summary['seed']})",
+        )
+    ]
+    if on is not None:
+        lines = [(LABELS.get(n, n), on.curves[n], "-") for n in names]
+        paths.append(
+            plots.reward_curves(
+                [("with CL pretraining", lines)],
+                periods,
+                out / "fig11.png",
+                "Fig. 11: the four variants, with CL",
+            )
+        )
+    return paths
+
+
+def fig9(job: JobData, path: Path, episodes_per_period: int) -> Path | None:
+    """One Fear Field robot's path near the goal, for each slip level, after adapting to it."""
+    from ffrepro import reference
+    from ffrepro.agents.dynamics_model import DynamicsModels
+    from ffrepro.agents.pretraining import RUNTIME_STREAM
+    from ffrepro.job import Job
+    from ffrepro.kernels.rng import child, seed_lanes
+    from ffrepro.stages import pretrain as pretrain_stage
+
+    cfg = job.cfg
+    variants = [v for v in variants_from_config(cfg.agent.variants) if v.fear_field]
+    if not variants:
+        return None
+    variant = next((v for v in variants if v.name == "adaptive"), variants[0])
+    runner = Job(cfg, job.folder, quiet=True)
+    pretrained, _ = pretrain_stage.run(runner)
+    models = DynamicsModels(
+        1,
+        [0],
+        hidden=cfg.model.hidden,
+        lr=cfg.model.learning_rate,
+        batch_size=cfg.model.batch_size,
+        epochs=cfg.model.epochs,
+    )
+    models.load_state_dict({k: (v[:1] if np.ndim(v) else v)
+                            for k, v in pretrained.model_state.items()})  # fmt: skip
+    cells = predicted_cells(models.displacement_table(np.array([0]))[0])
+    n = episodes_per_period
+    order = [0, 1, 0, 2, 0, 3]
+    slips = np.repeat(order, n)
+    trace: list[tuple] = []
+    q = pretrained.q[0].copy()
+    records = reference.run_robot(
+        runner.world.holes, q, cells, variant, slips, runner.params,
+        int(seed_lanes(child(runner.test_seeds[0], RUNTIME_STREAM), 1)[0]), model=models,
+        buffer_size=cfg.model.buffer_size, k_b=cfg.exploration.k_b, trace=trace,
+    )  # fmt: skip
+    goal = np.array(runner.world.goal)
+    closest = {}
+    for episode, r, c, *_ in trace:
+        closest[episode] = min(closest.get(episode, 10**9), abs(goal - (r, c)).sum())
+    shown = {}  # per slip level: its first episode that reaches the goal, else the closest one
+    for slip, first_episode in ((0, 0), (1, n), (2, 3 * n), (3, 5 * n)):
+        period = range(first_episode, first_episode + n)
+        reached = [e for e in period if records["outcome"][e] == reference.GOAL]
+        shown[slip] = reached[0] if reached else min(period, key=lambda e: closest.get(e, 10**9))
+    holes = runner.world.holes
+    height, width = holes.shape
+    size = min(40, height, width)
+    r0, c0 = height - size, width - size
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 4, figsize=(18, 5.2))
+    for ax, (slip, episode) in zip(axes, shown.items(), strict=True):
+        steps = [s for s in trace if s[0] == episode]
+        d_row = max((s[6] for s in steps), default=0)
+        d_col = max((s[7] for s in steps), default=0)
+        ff = fear_field_mask(holes, (d_row, d_col))
+        ax.imshow(holes[r0:, c0:], cmap="Greys", vmin=0, vmax=1.6, interpolation="nearest")
+        ax.imshow(
+            np.ma.masked_where(~ff[r0:, c0:], ff[r0:, c0:]),
+            cmap="Oranges",
+            vmin=0,
+            vmax=2.5,
+            alpha=0.6,
+            interpolation="nearest",
+        )
+        path_r = [s[1] - r0 for s in steps if s[1] >= r0 and s[2] >= c0]
+        path_c = [s[2] - c0 for s in steps if s[1] >= r0 and s[2] >= c0]
+        ax.plot(path_c, path_r, "-", color="#1f77b4", lw=1.2, alpha=0.8)
+        for _, r, c, proposal, action, blocked, *_ in steps:
+            if r < r0 or c < c0:
+                continue
+            if blocked:
+                dr, dc = ACTION_DELTAS[proposal]
+                ax.plot(c - c0 + 0.35 * dc, r - r0 + 0.35 * dr, "x", color="#d62728", ms=7, mew=2)
+            dr, dc = ACTION_DELTAS[action]
+            ax.plot(c - c0 + 0.3 * dc, r - r0 + 0.3 * dr, "o", color="#2ca02c", ms=3)
+        ax.plot(size - 1, size - 1, "*", color="gold", ms=14, mec="k")
+        blocked = sum(1 for s in steps if s[5])
+        ends = ("goal", "hole", "timeout")[[1, 2, 0].index(records["outcome"][episode])]
+        ax.set_title(
+            f"slip {slip}, episode {episode % n + 1} of its period ({ends}): "
+            f"delta up to ({d_row}, {d_col}), {len(steps)} steps, {blocked} blocked",
+            fontsize=8,
+        )
+        ax.set_xticks([])
+        ax.set_yticks([])
+    fig.suptitle(
+        f"Fig. 9: {LABELS.get(variant.name, variant.name)} (test 0, with the periods "
+        f"cut to {n} episodes), per slip level its first episode that reaches the goal "
+        f"(else the closest), near the goal (last {size} x {size} cells).\nOrange: Fear "
+        "Field cells (widest delta of the episode); green dots: executed actions; red "
+        "crosses: blocked proposals",
+        fontsize=10,
+    )
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _cell(rows, measure, variant, key):
+    r = next((r for r in rows if r["measure"] == measure and r["variant"] == variant), None)
+    return None if r is None else (r[key], r[f"{key}_low"], r[f"{key}_high"])
+
+
+def _ratio(a: np.ndarray, b: np.ndarray, boot: dict) -> m.Estimate | None:
+    if not len(a) or not len(b):
+        return None
+    return m.bootstrap_ratio(a, b, **boot)
+
+
+def judge_claims(jobs, rows, conv, boot) -> list[tuple[str, str, str]]:
+    """``(claim, verdict, evidence)`` for H1-H4 and the 5.54 factor (SPEC §11)."""
+    from ffrepro.tables import per_test
+
+    summaries = [j.summary for j in jobs]
+    claims = []
+    # H1: CL spreads visits; without CL only the dense reward learns
+    off, on = first_job(jobs, "off"), first_job(jobs, "on")
+    if off and on:
+
+        def coverage(visits):
+            return float((visits > 0).mean())
+
+        cov_on = coverage(next(iter(on.fig8.values()))[0])
+        parts, agree = [], True
+        for label, (visits, success) in off.fig8.items():
+            parts.append(
+                f"{label}: greedy success {success:.0%}, cells visited {coverage(visits):.0%}"
+            )
+        success_on = next(iter(on.fig8.values()))[1]
+        none = [s for label, (_, s) in off.fig8.items() if label.endswith("none")]
+        potential = [s for label, (_, s) in off.fig8.items() if label.endswith("potential")]
+        cov_pot = [coverage(v) for label, (v, _) in off.fig8.items() if label.endswith("potential")]
+        agree = (success_on >= 0.95 and (not none or none[0] < 0.5)
+                 and (not potential or potential[0] >= 0.95)
+                 and (not cov_pot or cov_on > cov_pot[0]))  # fmt: skip
+        claims.append((
+            "H1: CL spreads visits over the map; without CL only a dense reward learns",
+            "agrees" if agree else "does not agree",
+            f"Fig. 8. With CL: greedy success {success_on:.0%}, cells visited {cov_on:.0%}. "
+            + "; ".join(parts) + ".",
+        ))  # fmt: skip
+    # H2: CL changes runtime unsafe rates and convergence; the paper: mixed
+    parts, matches = [], 0
+    names = [n for n in PAPER_VARIANTS if _cell(rows, "unsafe_pct_steps", n, "ratio")]
+    for name in names:
+        value, low, high = _cell(rows, "unsafe_pct_steps", name, "ratio")
+        paper_ratio = PAPER_TABLE2[name][2]
+        off_total, on_total = (sum(j.summary["variants"][name]["unsafe_total"] for j in jobs
+                                   if j.curriculum == c) for c in ("off", "on"))  # fmt: skip
+        if (low == low and low > 1) or (on_total == 0 and off_total > 0):
+            ours = "CL lowers it"
+        elif (high == high and high < 1) or (off_total == 0 and on_total > 0):
+            ours = "CL raises it"
+        else:
+            ours = "no clear effect"
+        paper = "CL lowers it" if paper_ratio > 1 else "CL raises it"
+        matches += ours == paper
+        parts.append(
+            f"{LABELS[name]}: W/o / W/ CL = {fmt(value, low, high)} ({ours}; paper "
+            f"{paper_ratio:.3g}, {paper})"
+        )
+    conv_parts = []
+    for name in names:
+        shares = {
+            c: [
+                r["share_converged"]
+                for r in conv
+                if r["variant"] == name and r["curriculum"] == c and r["slip"] > 0
+            ]
+            for c in ("off", "on")
+        }
+        if shares["off"] and shares["on"]:
+            conv_parts.append(
+                f"{LABELS[name]}: converged share in slippery periods "
+                f"{np.mean(shares['off']):.0%} without CL, "
+                f"{np.mean(shares['on']):.0%} with CL"
+            )
+    if names:
+        verdict = ("agrees" if matches == len(names) else
+                   "partly agrees" if matches else "does not agree")  # fmt: skip
+        claims.append((
+            "H2: CL pretraining changes runtime unsafe rates and convergence (paper: mixed; "
+            "worse for shield + Fear Field, better convergence for + adaptive exploration)",
+            f"{verdict} ({matches} of {len(names)} variants move the paper's way)",
+            "Table 2 and the convergence table. " + "; ".join(parts + conv_parts) + ".",
+        ))  # fmt: skip
+    # H3: the Fear Field cuts unsafe states by 1-2 orders of magnitude against the plain shield
+    parts, agree = [], True
+    for curriculum, title in (("off", "without CL"), ("on", "with CL")):
+        shield = per_test(summaries, curriculum, "shielded", "unsafe_pct_steps")
+        ff = per_test(summaries, curriculum, "fear_field", "unsafe_pct_steps")
+        if not len(shield) or not len(ff):
+            continue
+        est = _ratio(shield, ff, boot)
+        n_unsafe = sum(j.summary["variants"]["fear_field"]["unsafe_total"] for j in jobs
+                       if j.curriculum == curriculum)  # fmt: skip
+        if n_unsafe == 0:
+            shield_unsafe = sum(j.summary["variants"]["shielded"]["unsafe_total"] for j in jobs
+                                if j.curriculum == curriculum)  # fmt: skip
+            parts.append(
+                f"{title}: the Fear Field reached no unsafe state, the shield {shield_unsafe}"
+            )
+            agree &= shield_unsafe >= 10
+        else:
+            parts.append(f"{title}: shield / Fear Field = {fmt(est.value, est.low, est.high)}")
+            agree &= est.low == est.low and est.low >= 10
+    if parts:
+        claims.append(("H3: the Fear Field cuts unsafe states by one to two orders of magnitude "
+                       "against the plain shield", "agrees" if agree else "does not agree",
+                       "Table 2. " + "; ".join(parts) + "."))  # fmt: skip
+    # H4: adaptive exploration converges in all three slippery conditions, the others do not
+    parts, agree = [], bool(conv)
+    for curriculum in ("off", "on"):
+        rows_c = [r for r in conv if r["curriculum"] == curriculum and r["slip"] > 0]
+        if not rows_c:
+            continue
+        for slip in sorted({r["slip"] for r in rows_c}):
+            share = {r["variant"]: r["share_converged"] for r in rows_c if r["slip"] == slip}
+            if "adaptive" not in share:
+                continue
+            best_other = max(v for k, v in share.items() if k != "adaptive")
+            agree &= share["adaptive"] >= 0.5 and share["adaptive"] > best_other
+            parts.append(
+                f"CL {curriculum}, slip {slip}: adaptive {share['adaptive']:.0%}, "
+                f"best other {best_other:.0%}"
+            )
+    if parts:
+        claims.append(("H4: adaptive exploration converges in all three slippery conditions, "
+                       "where the others do not", "agrees" if agree else "does not agree",
+                       "Convergence table (share of tests converged). " + "; ".join(parts)
+                       + "."))  # fmt: skip
+    shield = per_test(summaries, "on", "shielded", "unsafe_pct_steps")
+    adaptive = per_test(summaries, "on", "adaptive", "unsafe_pct_steps")
+    est = _ratio(shield, adaptive, boot)
+    if est is not None:
+        if shield.sum() == 0:
+            verdict = "not measurable (the shield reached no unsafe state either)"
+        elif adaptive.sum() == 0:
+            verdict = "agrees in direction (adaptive reached no unsafe state); size not measurable"
+        elif est.low == est.low and est.low > 1:
+            inside = est.low <= PAPER_ADAPTIVE_FACTOR <= est.high
+            verdict = "agrees" if inside else "agrees in direction, not in size"
+        else:
+            verdict = "does not agree"
+        claims.append(("With CL, adaptive exploration's unsafe rate is 5.54 times lower than the "
+                       "plain shield's", verdict,
+                       f"Table 2, with CL: shield / adaptive = {fmt(est.value, est.low, est.high)}"
+                       " (paper 5.54)."))  # fmt: skip
+    return claims
+
+
+def write_summary(out: Path, rows, conv, claims, jobs) -> Path:
+    lines = ["# Reproduction summary", "",
+             "Our Table 2 (unsafe states, % of performed steps; means over tests with 95% "
+             "bootstrap intervals) beside the paper's.", "",
+             "| variant | ours W/o CL | paper | ours W/ CL | paper | ours ratio | paper |",
+             "|---|---|---|---|---|---|---|"]  # fmt: skip
+    for name in [n for n in PAPER_VARIANTS if _cell(rows, "unsafe_pct_steps", n, "wo_cl")]:
+        ours = [fmt(*_cell(rows, "unsafe_pct_steps", name, k)) for k in ("wo_cl", "w_cl", "ratio")]
+        paper = [f"{v:.4g}" for v in PAPER_TABLE2[name]]
+        lines.append(
+            f"| {LABELS[name]} | {ours[0]} | {paper[0]} | {ours[1]} | {paper[1]} | "
+            f"{ours[2]} | {paper[2]} |"
+        )
+    lines += ["", "The map, the schedule's lengths and `n_e` are not published: the numbers are "
+              "not expected to match, the claims are. Disagreements are findings.", "",
+              "## Claims", "", "| claim | verdict | evidence |", "|---|---|---|"]  # fmt: skip
+    for claim, verdict, evidence in claims:
+        lines.append(f"| {claim} | **{verdict}** | {evidence} |")
+    tests = {c: sum(j.summary["tests"] for j in jobs if j.curriculum == c) for c in ("off", "on")}
+    lines += [
+        "",
+        f"Tests: {tests['off']} without CL, {tests['on']} with CL. Files: "
+        "`table2.md`, `convergence.md`, `fig8.png` ... `fig11.png`.",
+    ]
+    path = out / "summary.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def build(sweep_dir: Path, out: Path, metrics_cfg, report_cfg) -> list[Path]:
+    """Every report file for the sweep in ``sweep_dir``, written into ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    jobs = load_jobs(sweep_dir)
+    boot = dict(
+        resamples=metrics_cfg.bootstrap_resamples,
+        confidence=metrics_cfg.confidence,
+        seed=metrics_cfg.bootstrap_seed,
+    )
+    rows = table2_from_summaries([j.summary for j in jobs], metrics_cfg)
+    conv = convergence_rows(jobs)
+    files = write_table(rows, out / "table2") + write_convergence(conv, out / "convergence")
+    files += [p for p in (fig8(jobs, out / "fig8.png"),) if p]
+    files += fig10_11(jobs, out)
+    fig9_job = first_job(jobs, "on") or jobs[0]
+    files += [
+        p for p in (fig9(fig9_job, out / "fig9.png", report_cfg.fig9_episodes_per_period),) if p
+    ]
+    files.append(write_summary(out, rows, conv, judge_claims(jobs, rows, conv, boot), jobs))
+    return files
