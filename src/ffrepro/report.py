@@ -17,12 +17,19 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from ffrepro import metrics as m
-from ffrepro import plots
+from ffrepro import plots, reference
+from ffrepro.agents.dynamics_model import DynamicsModels
+from ffrepro.agents.pretraining import RUNTIME_STREAM
 from ffrepro.agents.shield import predicted_cells
 from ffrepro.agents.variants import LABELS, PAPER_VARIANTS, variants_from_config
 from ffrepro.envs.lake import ACTION_DELTAS
+from ffrepro.envs.maps import holes_of, load_map
+from ffrepro.job import Job
+from ffrepro.kernels.rng import child, seed_lanes
+from ffrepro.plots import plt
 from ffrepro.safety import fear_field_mask
-from ffrepro.tables import fmt, table2_from_summaries, write_table
+from ffrepro.stages import pretrain as pretrain_stage
+from ffrepro.tables import fmt, per_test, table2_from_summaries, write_table
 
 # SPEC §11: the paper's Table 2 (unsafe states, % of performed steps).
 PAPER_TABLE2 = {
@@ -125,8 +132,6 @@ def fig8(jobs: list[JobData], path: Path) -> Path | None:
     for job in (off, on):
         if job is None:
             continue
-        from ffrepro.envs.maps import holes_of, load_map
-
         holes = holes_of(load_map(job.cfg.env.map))
         order = sorted(job.fig8, key=lambda label: ("potential" in label, "eq15" in label))
         for label in order:
@@ -174,14 +179,8 @@ def fig10_11(jobs: list[JobData], out: Path) -> list[Path]:
 
 
 def fig9(job: JobData, path: Path, episodes_per_period: int) -> Path | None:
-    """One Fear Field robot's path near the goal, for each slip level, after adapting to it."""
-    from ffrepro import reference
-    from ffrepro.agents.dynamics_model import DynamicsModels
-    from ffrepro.agents.pretraining import RUNTIME_STREAM
-    from ffrepro.job import Job
-    from ffrepro.kernels.rng import child, seed_lanes
-    from ffrepro.stages import pretrain as pretrain_stage
-
+    """One Fear Field robot's path near the goal, for each slip level (the plain-Python
+    reference records every step)."""
     cfg = job.cfg
     variants = [v for v in variants_from_config(cfg.agent.variants) if v.fear_field]
     if not variants:
@@ -223,8 +222,6 @@ def fig9(job: JobData, path: Path, episodes_per_period: int) -> Path | None:
     height, width = holes.shape
     size = min(40, height, width)
     r0, c0 = height - size, width - size
-    import matplotlib.pyplot as plt
-
     fig, axes = plt.subplots(1, 4, figsize=(18, 5.2))
     for ax, (slip, episode) in zip(axes, shown.items(), strict=True):
         steps = [s for s in trace if s[0] == episode]
@@ -288,8 +285,6 @@ def _ratio(a: np.ndarray, b: np.ndarray, boot: dict) -> m.Estimate | None:
 
 def judge_claims(jobs, rows, conv, boot) -> list[tuple[str, str, str]]:
     """``(claim, verdict, evidence)`` for H1-H4 and the 5.54 factor (SPEC §11)."""
-    from ffrepro.tables import per_test
-
     summaries = [j.summary for j in jobs]
     claims = []
     # H1: CL spreads visits; without CL only the dense reward learns
