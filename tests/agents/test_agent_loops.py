@@ -113,3 +113,26 @@ def test_with_a_correct_model_a_shielded_robot_never_enters_a_hole(map_seed, sli
     fell = ep.outcome[0] == kernel.HOLE
     assert np.all(ep.infeasible[0][fell] > 0)
     assert ep.steps[0].sum() > 0
+
+
+def test_after_retraining_the_model_predicts_the_new_slip(make_cfg):
+    """A shielded robot meets slip 2 (3 cells per action): once retrained, its model predicts 3
+    cells for the actions it has taken, and the shield checks 3-cell paths from then on."""
+    from ffrepro.agents.pretraining import PretrainSettings, pretrain
+    from ffrepro.agents.runtime import adapt
+    from ffrepro.envs.maps import load_map
+
+    cfg = make_cfg("env=lake12", "agent=shielded", "model.n_dataset=150",
+                   "model.given_model_samples=300", "curriculum.n_e=20", "curriculum.tasks=30",
+                   "curriculum.episodes_after=100")
+    world = build_world(load_map("lake12"))
+    seeds = np.random.SeedSequence(3).spawn(2)
+    prm = kernel.Params.from_config(cfg)
+    settings = PretrainSettings.from_config(cfg.curriculum, cfg.model, cfg.qlearning)
+    pre = pretrain(world, settings, prm, cfg.model, seeds, quiet=True)
+    slips = np.full(150, 2)
+    result = adapt(world, pre, [Variant("shielded", True, False, False)], slips, prm, cfg.model,
+                   20, seeds)
+    assert (result.episodes.retrainings.sum(axis=-1) >= 1).all()
+    for t in range(2):  # DOWN and RIGHT lead to the goal: the robot has taken both
+        assert result.cells[0, t, 1] == 3 and result.cells[0, t, 2] == 3

@@ -31,6 +31,7 @@ class RuntimeResult:
     variants: list[str]
     episodes: kernel.Episodes  # each array reshaped to (V, T, n_episodes[, 2])
     q: np.ndarray  # (V, T, S, 4) final Q-tables
+    cells: np.ndarray  # (V, T, 4) cells each action is predicted to move by the final models
     retraining_rounds: int
     loop_seconds: float  # in the compiled loop
     retraining_seconds: float  # in batched model fits
@@ -40,6 +41,7 @@ class RuntimeResult:
             "variants": np.array(self.variants),
             **{f"episodes.{k}": v for k, v in self.episodes._asdict().items()},
             "q": self.q.astype(np.float32),
+            "cells": self.cells,
             "timing": np.array([self.retraining_rounds, self.loop_seconds,
                                 self.retraining_seconds]),
         }
@@ -48,8 +50,8 @@ class RuntimeResult:
     def from_arrays(cls, arrays: dict[str, np.ndarray]) -> RuntimeResult:
         episodes = kernel.Episodes(*(arrays[f"episodes.{k}"] for k in kernel.Episodes._fields))
         rounds, loop_s, fit_s = arrays["timing"]
-        return cls([str(v) for v in arrays["variants"]], episodes, arrays["q"], int(rounds),
-                   float(loop_s), float(fit_s))
+        return cls([str(v) for v in arrays["variants"]], episodes, arrays["q"], arrays["cells"],
+                   int(rounds), float(loop_s), float(fit_s))
 
 
 def new_runtime_state(
@@ -208,6 +210,7 @@ def adapt(
         [v.name for v in variants],
         kernel.Episodes(*(by_variant(a) for a in ep)),
         by_variant(state.q),
+        by_variant(state.cells),
         rounds,
         loop_seconds,
         fit_seconds,
