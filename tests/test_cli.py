@@ -52,8 +52,8 @@ def test_map_stage_writes_png_and_prints_the_map(tmp_path):
     out = run_cli("stage=map", "env=lake12", f"hydra.run.dir={tmp_path}/run", cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     assert (tmp_path / "run" / "map.png").stat().st_size > 1000
-    lines = out.stdout.splitlines()
-    assert lines[0].startswith("S") and lines[11].endswith("G")
+    rows = [line for line in out.stdout.splitlines() if line and set(line) <= set("SFHG")]
+    assert len(rows) == 12 and rows[0].startswith("S") and rows[-1].endswith("G")
     assert (tmp_path / "run" / "ffrepro.log").exists()  # hydra.job.name, not __main__
 
 
