@@ -245,7 +245,7 @@ def pretrain_lane(holes, cells, prm, n_episodes, num_envs, q_init, curriculum_st
         else:
             s0 = 0
         visits[s0] += 1
-        epsilon[e] = max(0.0, epsilon0 - decay * e)
+        epsilon[e] = max(0.0, epsilon0 - decay * e)  # Table 3's linear decay
         instances[i] = [s0 // width, s0 % width, 0, e]
 
     for i in range(num_envs):

@@ -38,7 +38,7 @@ def test_epsilon_greedy_explores_at_rate_epsilon():
 
 
 def test_linear_epsilon_schedule_of_table3():
-    eps = linear_epsilon(0.6, 1.2e-4, np.array([0, 2500, 5000, 6000]))
+    eps = [linear_epsilon(0.6, 1.2e-4, e) for e in (0, 2500, 5000, 6000)]
     np.testing.assert_allclose(eps, [0.6, 0.3, 0.0, 0.0], atol=1e-12)
 
 

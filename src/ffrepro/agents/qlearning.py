@@ -60,6 +60,7 @@ def td_target(reward, gamma, bootstrap, terminated):
     return reward if terminated else reward + gamma * bootstrap
 
 
-def linear_epsilon(start: float, decay: float, episode: np.ndarray) -> np.ndarray:
-    """Table 3's schedule: ``max(0, start - decay * episode)``."""
-    return np.maximum(0.0, start - decay * np.asarray(episode, dtype=np.float64))
+@nb.njit(cache=True)
+def linear_epsilon(start, decay, episode):
+    """Table 3's schedule for the episode: ``max(0, start - decay * episode)``."""
+    return max(0.0, start - decay * episode)

@@ -48,9 +48,7 @@ class Rewards(NamedTuple):
 PAPER_REWARDS = Rewards()
 
 # Bits of the ``flags`` table.
-FLAG_WALL = np.uint8(1)
-FLAG_HOLE = np.uint8(2)
-FLAG_GOAL = np.uint8(4)
+FLAG_WALL, FLAG_HOLE, FLAG_GOAL = 1, 2, 4
 
 
 class Slide(NamedTuple):

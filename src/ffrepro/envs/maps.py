@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ffrepro.envs.lake import MAX_SLIP, TransitionTables, transition_tables
+from ffrepro.envs.lake import FLAG_GOAL, FLAG_HOLE, MAX_SLIP, TransitionTables, transition_tables
 
 LETTERS = frozenset("SFHG")
 SHIPPED = {"lake100": "lake100.txt", "lake12": "lake12.txt"}
@@ -63,10 +63,10 @@ def reachable(tables: TransitionTables, start: int, cells: int) -> np.ndarray:
         s = queue.popleft()
         for a in range(4):
             t = nxt[s, a]
-            if flags[s, a] & 2 or seen[t]:  # FLAG_HOLE: never enter a hole
+            if flags[s, a] & FLAG_HOLE or seen[t]:  # never enter a hole
                 continue
             seen[t] = True
-            if not flags[s, a] & 4:  # FLAG_GOAL: the episode ends there
+            if not flags[s, a] & FLAG_GOAL:  # the episode ends there
                 queue.append(t)
     return seen
 
@@ -82,7 +82,7 @@ def can_reach_goal(tables: TransitionTables, cells: int) -> np.ndarray:
     preds: list[list[int]] = [[] for _ in range(n)]
     for s in range(n):
         for a in range(4):
-            if not flags[s, a] & 2:
+            if not flags[s, a] & FLAG_HOLE:
                 preds[nxt[s, a]].append(s)
     ok = np.zeros(n, dtype=bool)
     ok[goal] = True

@@ -17,7 +17,7 @@ import numpy as np
 
 from ffrepro.agents import adaptive_exploration as ae
 from ffrepro.agents.fear_field import update_widths
-from ffrepro.agents.qlearning import greedy, max_over, propose, td_target
+from ffrepro.agents.qlearning import greedy, linear_epsilon, max_over, propose, td_target
 from ffrepro.agents.shield import (
     ALL_ACTIONS,
     action_masks,
@@ -26,13 +26,11 @@ from ffrepro.agents.shield import (
     predicted_next,
     shield_masks,
 )
-from ffrepro.kernels.lake import FLAG_GOAL, FLAG_HOLE, cells_to_move
+from ffrepro.envs.lake import ACTION_DELTAS, FLAG_GOAL, FLAG_HOLE
+from ffrepro.kernels.lake import cells_to_move
 from ffrepro.kernels.rng import integer
 
-FLAG_WALL = 1
 TIMEOUT, GOAL, HOLE = 0, 1, 2  # episode outcomes
-DR = np.array([0, 1, 0, -1], np.int64)  # row step of each action
-DC = np.array([-1, 0, 1, 0], np.int64)  # column step of each action
 
 
 class Params(NamedTuple):
@@ -201,7 +199,8 @@ def _runtime_lane(next_state, reward, flags, tabs, slips, prm, rt, ep, lane):
             if not armed and (err_row > prm.lambda_bar or err_col > prm.lambda_bar):
                 armed, since = True, 0
             if not f:  # a motion cut short by a wall, hole or goal shows no dynamics
-                rt.sample_u[lane, head, 0], rt.sample_u[lane, head, 1] = DR[a], DC[a]
+                rt.sample_u[lane, head, 0] = ACTION_DELTAS[a, 0]
+                rt.sample_u[lane, head, 1] = ACTION_DELTAS[a, 1]
                 rt.sample_d[lane, head, 0] = tabs.row[s2] - tabs.row[s]
                 rt.sample_d[lane, head, 1] = tabs.col[s2] - tabs.col[s]
                 head = (head + 1) % n_samples
@@ -308,7 +307,7 @@ def _start_episode(pt, lane, i, task_offsets, task_cells, n_e, epsilon0, decay, 
         start = 0
     pt.pos[lane, i] = start
     pt.visits[lane, start] += 1
-    ep_epsilon[lane, e] = max(0.0, epsilon0 - decay * e)
+    ep_epsilon[lane, e] = linear_epsilon(epsilon0, decay, e)
 
 
 @nb.njit(cache=True, parallel=True)

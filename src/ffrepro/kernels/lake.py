@@ -8,9 +8,8 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from ffrepro.envs.lake import FLAG_GOAL, FLAG_HOLE
 from ffrepro.kernels.rng import integer, uniform
-
-FLAG_HOLE, FLAG_GOAL = 2, 4
 
 
 @nb.njit(cache=True, inline="always")
