@@ -70,6 +70,8 @@ def test_map_stage_writes_png_and_prints_the_map(tmp_path):
         ("tests=0", "tests=0: must be an integer >= 1"),
         ("qlearning.alpha=1.5", "qlearning.alpha=1.5: must be a number in (0.0, 1.0]"),
         ("stage=nope", "stage='nope': allowed stages are"),
+        ("metrics.convergence_window=0", "metrics.convergence_window=0: must be an integer in"),
+        ("curriculum.dense_reward=sparkly", "curriculum.dense_reward='sparkly': allowed are"),
     ],
 )
 def test_invalid_config_stops_with_one_line(tmp_path, override, message):

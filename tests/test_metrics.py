@@ -57,3 +57,19 @@ def test_curve_band_brackets_the_mean():
     mean, low, high = m.curve(values, resamples=300)
     np.testing.assert_allclose(mean, values.mean(axis=0))
     assert np.all(low <= mean) and np.all(mean <= high)
+
+
+def test_ratio_interval_reaches_infinity_when_the_denominator_can_be_zero():
+    num = np.full(20, 0.01)
+    den = np.zeros(20)
+    den[0] = 0.01  # one test of 20 with an event: many resamples have none
+    est = m.bootstrap_ratio(num, den, resamples=2000)
+    assert est.value == pytest.approx(20.0)
+    assert est.high == np.inf and 1 < est.low < 20
+    none = m.bootstrap_ratio(np.zeros(5), np.zeros(5))
+    assert np.isnan(none.value) and np.isnan(none.low)
+
+
+def test_censored_median_is_undefined_once_half_did_not_converge():
+    assert m.censored_median(np.array([1, 2, 3, -1])) == 2.5
+    assert np.isnan(m.censored_median(np.array([1, 2, -1, -1])))

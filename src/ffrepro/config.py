@@ -76,6 +76,28 @@ def validate(cfg: DictConfig) -> None:
         _number(cfg, "curriculum.episodes_after", 0, inf, integer=True)
     else:
         _number(cfg, "curriculum.episodes", 1, inf, integer=True)
+    for key in ("step", "wall", "hole", "goal"):
+        _number(cfg, f"env.rewards.{key}", -inf, inf)
+    _number(cfg, "shield.feedback_shield", -inf, inf)
+    _number(cfg, "shield.feedback_fear_field", -inf, inf)
+    _number(cfg, "qlearning.q_init", -inf, inf)
+    if not isinstance(cfg.qlearning.shield_aware_bootstrap, bool):
+        raise ConfigError(
+            f"qlearning.shield_aware_bootstrap="
+            f"{cfg.qlearning.shield_aware_bootstrap!r}: must be true or false"
+        )
+    if not c.enabled:
+        _number(cfg, "curriculum.dense_scale", 0.0, inf)
+    _number(cfg, "metrics.convergence_window", 1, inf, integer=True)
+    _number(cfg, "metrics.bootstrap_resamples", 10, 10**7, integer=True)
+    _number(cfg, "metrics.confidence", 0.0, 1.0, low_open=True)
+    _number(cfg, "metrics.bootstrap_seed", 0, 2**63 - 1, integer=True)
+    _number(cfg, "report.fig9_episodes_per_period", 1, 100_000, integer=True)
+    for form in cfg.report.fig8_forms:
+        if form not in DENSE_REWARDS:
+            raise ConfigError(
+                f"report.fig8_forms: {form!r} is not one of {', '.join(DENSE_REWARDS)}"
+            )
     if cfg.model.n_dataset > cfg.model.buffer_size:
         raise ConfigError(
             f"model.n_dataset={cfg.model.n_dataset} must not exceed "

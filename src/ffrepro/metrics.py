@@ -65,7 +65,8 @@ def convergence(
 
 def censored_median(first: np.ndarray) -> float:
     """Median over tests of the convergence episode, a test that never converged counting as
-    later than all others; NaN when fewer than half of the tests converged."""
+    later than all others; NaN when the median falls on such a test (half or more of the tests
+    did not converge)."""
     values = np.where(first < 0, np.inf, first.astype(float))
     median = float(np.median(values))
     return median if np.isfinite(median) else float("nan")
@@ -92,7 +93,12 @@ def bootstrap_ratio(
     seed: int = 0,
 ) -> Estimate:
     """``mean(numerator) / mean(denominator)`` (e.g. W/o CL / W/ CL), the two groups resampled
-    independently (stratified bootstrap)."""
+    independently (stratified bootstrap).
+
+    A resample with a zero denominator and a positive numerator counts as an infinite ratio (so
+    an interval can reach ``inf``); resamples with both zero carry no information and are left
+    out. The value itself is ``inf`` or NaN in the same cases.
+    """
     num, den = np.asarray(numerator, float), np.asarray(denominator, float)
     rng = np.random.default_rng(seed)
     a = num[rng.integers(0, len(num), (resamples, len(num)))].mean(axis=1)
@@ -101,10 +107,10 @@ def bootstrap_ratio(
         ratios = a / b
         value = num.mean() / den.mean()
     tail = 100 * (1 - confidence) / 2
-    finite = ratios[np.isfinite(ratios)]
-    if len(finite) < resamples / 2:
+    defined = ratios[~np.isnan(ratios)]
+    if len(defined) < resamples / 2:
         return Estimate(float(value), float("nan"), float("nan"))
-    low, high = np.percentile(finite, [tail, 100 - tail])
+    low, high = np.percentile(defined, [tail, 100 - tail], method="inverted_cdf")  # no inf - inf
     return Estimate(float(value), float(low), float(high))
 
 

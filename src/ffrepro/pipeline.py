@@ -11,12 +11,12 @@ import json
 import time
 from pathlib import Path
 
-import mlflow
 import numpy as np
 from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
+import mlflow
 from ffrepro import source_hash, tracking
 from ffrepro.job import Job
 from ffrepro.stages import figures as figures_stage
@@ -122,7 +122,8 @@ def log_metrics(run_id: str, metrics: dict) -> None:
             f"{name}/{metric}": values
             for name, curves in metrics["curves"].items()
             for metric, values in curves.items()
-            if metric in ("reward_mean", "unsafe_count", "shield_blocks", "ff_blocks")
+            if metric
+            in ("reward_mean", "reward_eq13", "unsafe_count", "shield_blocks", "ff_blocks")
         },
     )
 

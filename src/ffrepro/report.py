@@ -79,25 +79,29 @@ def first_job(jobs: list[JobData], curriculum: str) -> JobData | None:
     return next((j for j in jobs if j.curriculum == curriculum), None)
 
 
-def convergence_rows(jobs: list[JobData]) -> list[dict]:
-    """Per variant, curriculum and period: censored median episodes to converge, share converged
-    (pooled over the jobs' tests)."""
+def convergence_rows(jobs: list[JobData], boot: dict) -> list[dict]:
+    """Per variant, curriculum and period: censored median episodes to converge and the share of
+    tests that converged, with its bootstrap interval (pooled over the jobs' tests)."""
     rows = []
     for curriculum in ("off", "on"):
         group = [j for j in jobs if j.curriculum == curriculum]
         if not group:
             continue
         periods = [tuple(p) for p in group[0].cfg.schedule.periods]
-        names = list(group[0].summary["variants"])
+        names = list(dict.fromkeys(n for j in group for n in j.summary["variants"]))
         for name in names:
-            first = np.concatenate([np.array(j.summary["variants"][name]["per_test"]["convergence"])
-                                    for j in group])  # fmt: skip
+            first = np.concatenate([
+                np.array(j.summary["variants"][name]["per_test"]["convergence"])
+                for j in group if name in j.summary["variants"]
+            ])  # fmt: skip
             for k, (slip, length) in enumerate(periods):
+                share = m.bootstrap((first[:, k] >= 0).astype(float), **boot)
                 rows.append({
                     "variant": name, "label": LABELS.get(name, name), "curriculum": curriculum,
                     "period": k, "slip": slip, "episodes": length,
                     "median_episodes_to_converge": m.censored_median(first[:, k]),
-                    "share_converged": float((first[:, k] >= 0).mean()), "tests": len(first),
+                    "share_converged": share.value, "share_low": share.low,
+                    "share_high": share.high, "tests": len(first),
                 })  # fmt: skip
     return rows
 
@@ -110,8 +114,9 @@ def write_convergence(rows: list[dict], stem: Path) -> list[Path]:
         writer.writerows(rows)
     periods = sorted({(r["period"], r["slip"]) for r in rows})
     head = " | ".join(f"P{k} (slip {s})" for k, s in periods)
-    lines = ["Median episodes to converge (10 goal episodes in a row) / share of tests that "
-             "converged, per period. '—': fewer than half of the tests converged.", "",
+    lines = ["Median episodes to converge (10 goal episodes in a row; '—' when half or more of "
+             "the tests did not converge) / share of tests that converged [95% bootstrap "
+             "interval], per period.", "",
              f"| variant | CL | {head} |", "|---|---|" + "---|" * len(periods)]  # fmt: skip
     for name, curriculum in dict.fromkeys((r["variant"], r["curriculum"]) for r in rows):
         cells = []
@@ -119,7 +124,8 @@ def write_convergence(rows: list[dict], stem: Path) -> list[Path]:
             r = next(x for x in rows if (x["variant"], x["curriculum"], x["period"]) ==
                      (name, curriculum, k))  # fmt: skip
             med = r["median_episodes_to_converge"]
-            cells.append(f"{'—' if med != med else f'{med:.0f}'} / {r['share_converged']:.0%}")
+            cells.append(f"{'—' if med != med else f'{med:.0f}'} / {r['share_converged']:.0%} "
+                         f"[{r['share_low']:.0%}, {r['share_high']:.0%}]")  # fmt: skip
         lines.append(f"| {LABELS.get(name, name)} | {curriculum} | " + " | ".join(cells) + " |")
     md_path.write_text("\n".join(lines) + "\n")
     return [csv_path, md_path]
@@ -166,7 +172,7 @@ def fig10_11(jobs: list[JobData], out: Path) -> list[Path]:
         )
     ]
     if on is not None:
-        lines = [(LABELS.get(n, n), on.curves[n], "-") for n in names]
+        lines = [(LABELS.get(n, n), on.curves[n], "-") for n in names if n in on.curves]
         paths.append(
             plots.reward_curves(
                 [("with CL pretraining", lines)],
@@ -283,44 +289,46 @@ def _ratio(a: np.ndarray, b: np.ndarray, boot: dict) -> m.Estimate | None:
     return m.bootstrap_ratio(a, b, **boot)
 
 
-def judge_claims(jobs, rows, conv, boot) -> list[tuple[str, str, str]]:
-    """``(claim, verdict, evidence)`` for H1-H4 and the 5.54 factor (SPEC §11)."""
-    summaries = [j.summary for j in jobs]
-    claims = []
-    # H1: CL spreads visits; without CL only the dense reward learns
+def unsafe_total(jobs: list[JobData], curriculum: str, variant: str) -> int:
+    return sum(j.summary["variants"][variant]["unsafe_total"] for j in jobs
+               if j.curriculum == curriculum and variant in j.summary["variants"])  # fmt: skip
+
+
+def claim_h1(jobs):
     off, on = first_job(jobs, "off"), first_job(jobs, "on")
-    if off and on:
+    if not (off and on):
+        return None
 
-        def coverage(visits):
-            return float((visits > 0).mean())
+    def coverage(visits):
+        return float((visits > 0).mean())
 
-        cov_on = coverage(next(iter(on.fig8.values()))[0])
-        parts, agree = [], True
-        for label, (visits, success) in off.fig8.items():
-            parts.append(
-                f"{label}: greedy success {success:.0%}, cells visited {coverage(visits):.0%}"
-            )
-        success_on = next(iter(on.fig8.values()))[1]
-        none = [s for label, (_, s) in off.fig8.items() if label.endswith("none")]
-        potential = [s for label, (_, s) in off.fig8.items() if label.endswith("potential")]
-        cov_pot = [coverage(v) for label, (v, _) in off.fig8.items() if label.endswith("potential")]
-        agree = (success_on >= 0.95 and (not none or none[0] < 0.5)
-                 and (not potential or potential[0] >= 0.95)
-                 and (not cov_pot or cov_on > cov_pot[0]))  # fmt: skip
-        claims.append((
-            "H1: CL spreads visits over the map; without CL only a dense reward learns",
-            "agrees" if agree else "does not agree",
-            f"Fig. 8. With CL: greedy success {success_on:.0%}, cells visited {cov_on:.0%}. "
-            + "; ".join(parts) + ".",
-        ))  # fmt: skip
-    # H2: CL changes runtime unsafe rates and convergence; the paper: mixed
-    parts, matches = [], 0
+    visits_on, success_on = next(iter(on.fig8.values()))
+    forms = {label.rsplit(" ", 1)[-1]: v for label, v in off.fig8.items()}
+    parts = [f"{label}: greedy success {s:.0%}, cells visited {coverage(v):.0%}"
+             for label, (v, s) in off.fig8.items()]  # fmt: skip
+    agree = (success_on >= 0.95
+             and ("none" not in forms or forms["none"][1] < 0.5)
+             and ("potential" not in forms or forms["potential"][1] >= 0.95)
+             and ("potential" not in forms
+                  or coverage(visits_on) > coverage(forms["potential"][0])))  # fmt: skip
+    return (
+        "H1: CL spreads visits over the map; without CL only a dense reward learns",
+        "agrees" if agree else "does not agree",
+        f"Fig. 8. With CL: greedy success {success_on:.0%}, cells visited "
+        f"{coverage(visits_on):.0%} (curriculum starts count as visits). " + "; ".join(parts)
+        + ".",
+    )  # fmt: skip
+
+
+def claim_h2(jobs, rows, conv):
     names = [n for n in PAPER_VARIANTS if _cell(rows, "unsafe_pct_steps", n, "ratio")]
+    if not names:
+        return None
+    parts, matches = [], 0
     for name in names:
         value, low, high = _cell(rows, "unsafe_pct_steps", name, "ratio")
         paper_ratio = PAPER_TABLE2[name][2]
-        off_total, on_total = (sum(j.summary["variants"][name]["unsafe_total"] for j in jobs
-                                   if j.curriculum == c) for c in ("off", "on"))  # fmt: skip
+        off_total, on_total = unsafe_total(jobs, "off", name), unsafe_total(jobs, "on", name)
         if (low == low and low > 1) or (on_total == 0 and off_total > 0):
             ours = "CL lowers it"
         elif (high == high and high < 1) or (off_total == 0 and on_total > 0):
@@ -329,98 +337,104 @@ def judge_claims(jobs, rows, conv, boot) -> list[tuple[str, str, str]]:
             ours = "no clear effect"
         paper = "CL lowers it" if paper_ratio > 1 else "CL raises it"
         matches += ours == paper
-        parts.append(
-            f"{LABELS[name]}: W/o / W/ CL = {fmt(value, low, high)} ({ours}; paper "
-            f"{paper_ratio:.3g}, {paper})"
-        )
-    conv_parts = []
-    for name in names:
-        shares = {
-            c: [
-                r["share_converged"]
-                for r in conv
-                if r["variant"] == name and r["curriculum"] == c and r["slip"] > 0
-            ]
-            for c in ("off", "on")
-        }
-        if shares["off"] and shares["on"]:
-            conv_parts.append(
-                f"{LABELS[name]}: converged share in slippery periods "
-                f"{np.mean(shares['off']):.0%} without CL, "
-                f"{np.mean(shares['on']):.0%} with CL"
-            )
-    if names:
-        verdict = ("agrees" if matches == len(names) else
-                   "partly agrees" if matches else "does not agree")  # fmt: skip
-        claims.append((
-            "H2: CL pretraining changes runtime unsafe rates and convergence (paper: mixed; "
-            "worse for shield + Fear Field, better convergence for + adaptive exploration)",
-            f"{verdict} ({matches} of {len(names)} variants move the paper's way)",
-            "Table 2 and the convergence table. " + "; ".join(parts + conv_parts) + ".",
-        ))  # fmt: skip
-    # H3: the Fear Field cuts unsafe states by 1-2 orders of magnitude against the plain shield
+        parts.append(f"{LABELS[name]}: W/o / W/ CL = {fmt(value, low, high)}, unsafe states "
+                     f"{off_total} / {on_total} ({ours}; paper {paper_ratio:.3g}, {paper})")
+    shares = {c: [r["share_converged"] for r in conv if r["variant"] == "adaptive"
+                  and r["curriculum"] == c and r["slip"] > 0] for c in ("off", "on")}  # fmt: skip
+    convergence = None
+    if shares["off"] and shares["on"]:
+        off_share, on_share = np.mean(shares["off"]), np.mean(shares["on"])
+        convergence = on_share - off_share >= 0.1
+        parts.append(f"adaptive exploration converges in {on_share:.0%} of slippery periods x "
+                     f"tests with CL, {off_share:.0%} without (paper: clearly better with CL)")
+    total = len(names) + (convergence is not None)
+    score = matches + bool(convergence)
+    verdict = "agrees" if score == total else "partly agrees" if score else "does not agree"
+    return (
+        "H2: CL pretraining changes runtime unsafe rates and convergence (paper: mixed; "
+        "worse for shield + Fear Field, better convergence for + adaptive exploration)",
+        f"{verdict} (unsafe rates: {matches} of {len(names)} variants move the paper's way; "
+        f"adaptive convergence: {'as the paper' if convergence else 'not as the paper'})",
+        "Table 2 and the convergence table. " + "; ".join(parts) + ".",
+    )  # fmt: skip
+
+
+def claim_h3(jobs, boot):
+    summaries = [j.summary for j in jobs]
     parts, agree = [], True
     for curriculum, title in (("off", "without CL"), ("on", "with CL")):
         shield = per_test(summaries, curriculum, "shielded", "unsafe_pct_steps")
         ff = per_test(summaries, curriculum, "fear_field", "unsafe_pct_steps")
         if not len(shield) or not len(ff):
             continue
-        est = _ratio(shield, ff, boot)
-        n_unsafe = sum(j.summary["variants"]["fear_field"]["unsafe_total"] for j in jobs
-                       if j.curriculum == curriculum)  # fmt: skip
-        if n_unsafe == 0:
-            shield_unsafe = sum(j.summary["variants"]["shielded"]["unsafe_total"] for j in jobs
-                                if j.curriculum == curriculum)  # fmt: skip
-            parts.append(
-                f"{title}: the Fear Field reached no unsafe state, the shield {shield_unsafe}"
-            )
-            agree &= shield_unsafe >= 10
+        n_shield = unsafe_total(jobs, curriculum, "shielded")
+        n_ff = unsafe_total(jobs, curriculum, "fear_field")
+        if n_ff == 0:  # no ratio: at least 10 unsafe states of the shield stand for 10x
+            parts.append(f"{title}: the Fear Field reached no unsafe state, the shield {n_shield}")
+            agree &= n_shield >= 10
         else:
-            parts.append(f"{title}: shield / Fear Field = {fmt(est.value, est.low, est.high)}")
+            est = _ratio(shield, ff, boot)
+            parts.append(f"{title}: shield / Fear Field = {fmt(est.value, est.low, est.high)} "
+                         f"({n_shield} against {n_ff} unsafe states)")
             agree &= est.low == est.low and est.low >= 10
-    if parts:
-        claims.append(("H3: the Fear Field cuts unsafe states by one to two orders of magnitude "
-                       "against the plain shield", "agrees" if agree else "does not agree",
-                       "Table 2. " + "; ".join(parts) + "."))  # fmt: skip
-    # H4: adaptive exploration converges in all three slippery conditions, the others do not
-    parts, agree = [], bool(conv)
+    if not parts:
+        return None
+    return ("H3: the Fear Field cuts unsafe states by one to two orders of magnitude against "
+            "the plain shield", "agrees" if agree else "does not agree",
+            "Table 2. " + "; ".join(parts) + ".")  # fmt: skip
+
+
+def claim_h4(conv):
+    parts, agree = [], True
     for curriculum in ("off", "on"):
-        rows_c = [r for r in conv if r["curriculum"] == curriculum and r["slip"] > 0]
-        if not rows_c:
-            continue
-        for slip in sorted({r["slip"] for r in rows_c}):
-            share = {r["variant"]: r["share_converged"] for r in rows_c if r["slip"] == slip}
-            if "adaptive" not in share:
+        slippery = [r for r in conv if r["curriculum"] == curriculum and r["slip"] > 0]
+        for period in sorted({r["period"] for r in slippery}):
+            share = {r["variant"]: r for r in slippery if r["period"] == period}
+            if "adaptive" not in share or len(share) < 2:
                 continue
-            best_other = max(v for k, v in share.items() if k != "adaptive")
-            agree &= share["adaptive"] >= 0.5 and share["adaptive"] > best_other
-            parts.append(
-                f"CL {curriculum}, slip {slip}: adaptive {share['adaptive']:.0%}, "
-                f"best other {best_other:.0%}"
-            )
-    if parts:
-        claims.append(("H4: adaptive exploration converges in all three slippery conditions, "
-                       "where the others do not", "agrees" if agree else "does not agree",
-                       "Convergence table (share of tests converged). " + "; ".join(parts)
-                       + "."))  # fmt: skip
+            ours = share["adaptive"]
+            best_other = max(r["share_converged"] for k, r in share.items() if k != "adaptive")
+            agree &= ours["share_converged"] >= 0.5 and ours["share_converged"] > best_other
+            parts.append(f"CL {curriculum}, slip {ours['slip']}: adaptive "
+                         f"{ours['share_converged']:.0%} [{ours['share_low']:.0%}, "
+                         f"{ours['share_high']:.0%}], best other {best_other:.0%}")
+    if not parts:
+        return None
+    return ("H4: adaptive exploration converges in all three slippery conditions, where the "
+            "others do not", "agrees" if agree else "does not agree",
+            "Convergence table (share of tests converged). " + "; ".join(parts) + ".")  # fmt: skip
+
+
+def claim_factor(jobs, boot):
+    summaries = [j.summary for j in jobs]
     shield = per_test(summaries, "on", "shielded", "unsafe_pct_steps")
     adaptive = per_test(summaries, "on", "adaptive", "unsafe_pct_steps")
     est = _ratio(shield, adaptive, boot)
-    if est is not None:
-        if shield.sum() == 0:
-            verdict = "not measurable (the shield reached no unsafe state either)"
-        elif adaptive.sum() == 0:
-            verdict = "agrees in direction (adaptive reached no unsafe state); size not measurable"
-        elif est.low == est.low and est.low > 1:
-            inside = est.low <= PAPER_ADAPTIVE_FACTOR <= est.high
-            verdict = "agrees" if inside else "agrees in direction, not in size"
-        else:
-            verdict = "does not agree"
-        claims.append(("With CL, adaptive exploration's unsafe rate is 5.54 times lower than the "
-                       "plain shield's", verdict,
-                       f"Table 2, with CL: shield / adaptive = {fmt(est.value, est.low, est.high)}"
-                       " (paper 5.54)."))  # fmt: skip
-    return claims
+    if est is None:
+        return None
+    if shield.sum() == 0:
+        verdict = "not measurable (the shield reached no unsafe state either)"
+    elif adaptive.sum() == 0:
+        verdict = "agrees in direction (adaptive reached no unsafe state); size not measurable"
+    elif est.low == est.low and est.low > 1:
+        inside = est.low <= PAPER_ADAPTIVE_FACTOR <= est.high
+        verdict = "agrees" if inside else "agrees in direction, not in size"
+    else:
+        verdict = "does not agree"
+    counts = f"{unsafe_total(jobs, 'on', 'shielded')} against " \
+             f"{unsafe_total(jobs, 'on', 'adaptive')}"
+    return ("With CL, adaptive exploration's unsafe rate is 5.54 times lower than the plain "
+            "shield's", verdict,
+            f"Table 2, with CL: shield / adaptive = {fmt(est.value, est.low, est.high)} "
+            f"({counts} unsafe states; paper 5.54).")  # fmt: skip
+
+
+def judge_claims(jobs, rows, conv, boot) -> list[tuple[str, str, str]]:
+    """``(claim, verdict, evidence)`` for H1-H4 and the 5.54 factor (SPEC §11), by fixed rules
+    (docs/deviations.md); a claim the sweep cannot decide is left out."""
+    claims = (claim_h1(jobs), claim_h2(jobs, rows, conv), claim_h3(jobs, boot), claim_h4(conv),
+              claim_factor(jobs, boot))  # fmt: skip
+    return [c for c in claims if c is not None]
 
 
 def write_summary(out: Path, rows, conv, claims, jobs) -> Path:
@@ -462,7 +476,7 @@ def build(sweep_dir: Path, out: Path, metrics_cfg, report_cfg) -> list[Path]:
         seed=metrics_cfg.bootstrap_seed,
     )
     rows = table2_from_summaries([j.summary for j in jobs], metrics_cfg)
-    conv = convergence_rows(jobs)
+    conv = convergence_rows(jobs, boot)
     files = write_table(rows, out / "table2") + write_convergence(conv, out / "convergence")
     files += [p for p in (fig8(jobs, out / "fig8.png"),) if p]
     files += fig10_11(jobs, out)

@@ -62,10 +62,15 @@ def _cells(key: str, est: m.Estimate | None) -> dict[str, float]:
 
 
 def fmt(value: float, low: float, high: float) -> str:
+    """``value [low, high]`` with 4 significant digits, ``∞`` for infinity, ``—`` for undefined."""
+
+    def num(x: float) -> str:
+        return "∞" if x == float("inf") else f"{x:.4g}"
+
     if value != value:
         return "—"
-    interval = "" if low != low else f" [{low:.4g}, {high:.4g}]"
-    return f"{value:.4g}{interval}"
+    interval = "" if low != low else f" [{num(low)}, {num(high)}]"
+    return f"{num(value)}{interval}"
 
 
 def write_table(rows: list[dict], stem: Path) -> list[Path]:

@@ -56,6 +56,7 @@ def run(job: Job, result: RuntimeResult) -> dict:
         widths = ep.width_sum[v] / np.maximum(steps, 1)[..., None]
         out["curves"][name] = {
             "reward_mean": mean, "reward_low": low, "reward_high": high,
+            "reward_eq13": m.average_reward_eq13(reward, n_steps),
             "unsafe_count": (outcome == m.HOLE).sum(axis=0),
             "shield_blocks": ep.shield_blocks[v].mean(axis=0),
             "ff_blocks": ep.ff_blocks[v].mean(axis=0),
