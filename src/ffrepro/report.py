@@ -8,7 +8,6 @@ Built at the end of every multirun (:mod:`ffrepro.sweep`) and on demand with
 
 from __future__ import annotations
 
-import csv
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,7 +28,7 @@ from ffrepro.kernels.rng import child, seed_lanes
 from ffrepro.plots import plt
 from ffrepro.safety import fear_field_mask
 from ffrepro.stages import pretrain as pretrain_stage
-from ffrepro.tables import fmt, per_test, table2_from_summaries, write_table
+from ffrepro.tables import fmt, per_test, table2_from_summaries, write_csv, write_table
 
 # SPEC §11: the paper's Table 2 (unsafe states, % of performed steps).
 PAPER_TABLE2 = {
@@ -107,11 +106,8 @@ def convergence_rows(jobs: list[JobData], boot: dict) -> list[dict]:
 
 
 def write_convergence(rows: list[dict], stem: Path) -> list[Path]:
-    csv_path, md_path = stem.with_suffix(".csv"), stem.with_suffix(".md")
-    with open(csv_path, "w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    csv_path = write_csv(rows, stem.with_suffix(".csv"))
+    md_path = stem.with_suffix(".md")
     periods = sorted({(r["period"], r["slip"]) for r in rows})
     head = " | ".join(f"P{k} (slip {s})" for k, s in periods)
     lines = ["Median episodes to converge (10 goal episodes in a row; '—' when half or more of "

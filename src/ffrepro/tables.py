@@ -73,13 +73,19 @@ def fmt(value: float, low: float, high: float) -> str:
     return f"{num(value)}{interval}"
 
 
-def write_table(rows: list[dict], stem: Path) -> list[Path]:
-    """``<stem>.csv`` (every number) and ``<stem>.md`` (one Markdown table per measure)."""
-    csv_path, md_path = stem.with_suffix(".csv"), stem.with_suffix(".md")
-    with open(csv_path, "w", newline="") as handle:
+def write_csv(rows: list[dict], path: Path) -> Path:
+    """Rows of dicts as a CSV file with a header."""
+    with open(path, "w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
+    return path
+
+
+def write_table(rows: list[dict], stem: Path) -> list[Path]:
+    """``<stem>.csv`` (every number) and ``<stem>.md`` (one Markdown table per measure)."""
+    csv_path = write_csv(rows, stem.with_suffix(".csv"))
+    md_path = stem.with_suffix(".md")
     lines = []
     for measure, title in MEASURES.items():
         lines += [
