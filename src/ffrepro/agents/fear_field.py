@@ -68,10 +68,11 @@ def instantaneous_width(error, lambda_bar, safety_factor):
 def record_width(last_seen, lane, j, t, width):
     """Remember that at step ``t`` dimension ``j`` had instantaneous width ``width``.
 
-    ``last_seen[lane, j, w]`` is the last step whose width was at least ``w``.
+    ``last_seen[lane, j, w]`` is the last step whose width was exactly ``w``: the largest ``w``
+    seen within the window is then the window's maximum (Eq. 8).
     """
-    for w in range(1, width + 1):
-        last_seen[lane, j, w] = t
+    if width > 0:
+        last_seen[lane, j, width] = t
 
 
 @nb.njit(cache=True, inline="always")
@@ -84,11 +85,11 @@ def effective_width(last_seen, lane, j, t, n_steps, upto=MAX_WIDTH):
 
 
 @nb.njit(cache=True, inline="always")
-def update_widths(last_seen, widest, widths, lane, t, err_row, err_col, lambda_bar, safety_factor,
-                  n_steps):
+def update_widths(last_seen, widths, lane, t, err_row, err_col, lambda_bar, safety_factor, n_steps):
     """After step ``t``: record both dimensions' errors and update the effective ``widths``.
 
-    ``widest`` bounds the search. Returns True when a width changed.
+    The window's maximum only needs a search when the current width may have left the window
+    (a new width at least as large replaces it at once). Returns True when a width changed.
     """
     w_row = instantaneous_width(err_row, lambda_bar, safety_factor)
     w_col = instantaneous_width(err_col, lambda_bar, safety_factor)
@@ -98,9 +99,14 @@ def update_widths(last_seen, widest, widths, lane, t, err_row, err_col, lambda_b
     for j in range(2):
         w = w_row if j == 0 else w_col
         record_width(last_seen, lane, j, t, w)
-        widest[lane, j] = max(widest[lane, j], w)
-        new = effective_width(last_seen, lane, j, t, n_steps, widest[lane, j])
-        changed |= new != widths[lane, j]
+        current = widths[lane, j]
+        if w >= current:
+            new = w  # grows at once; nothing older in the window can be larger
+        elif last_seen[lane, j, current] > t - n_steps:
+            new = current  # still seen within the window
+        else:
+            new = effective_width(last_seen, lane, j, t, n_steps, current - 1)
+        changed |= new != current
         widths[lane, j] = new
     return changed
 

@@ -90,7 +90,6 @@ def new_runtime_state(
         epsilon=zeros(n_lanes, dtype=np.float64),
         widths_seen=new_width_memory(n_lanes),
         widths=zeros(n_lanes, 2),
-        widest=zeros(n_lanes, 2),
         sample_u=zeros(n_lanes, buffer_size, 2, dtype=np.int8),
         sample_d=zeros(n_lanes, buffer_size, 2, dtype=np.int16),
         sample_fill=zeros(n_lanes),

@@ -89,7 +89,6 @@ class Runtime(NamedTuple):
     epsilon: np.ndarray  # (L,) float64 adaptive exploration's current epsilon
     widths_seen: np.ndarray  # (L, 2, MAX_WIDTH + 1) int64, see fear_field.record_width
     widths: np.ndarray  # (L, 2) int64 current effective widths (row, col)
-    widest: np.ndarray  # (L, 2) int64 largest instantaneous width so far (loop bound)
     sample_u: np.ndarray  # (L, B, 2) int8 FIFO of model inputs
     sample_d: np.ndarray  # (L, B, 2) int16 FIFO of observed displacements
     sample_fill: np.ndarray  # (L,) int64
@@ -192,7 +191,7 @@ def _runtime_lane(next_state, reward, flags, tabs, slips, prm, rt, ep, lane):
             err_row = abs(tabs.row[p] - tabs.row[s2])
             err_col = abs(tabs.col[p] - tabs.col[s2])
             if ff and (err_row or err_col or d_row or d_col) and update_widths(
-                rt.widths_seen, rt.widest, rt.widths, lane, t_robot, err_row, err_col,
+                rt.widths_seen, rt.widths, lane, t_robot, err_row, err_col,
                 prm.lambda_bar, prm.safety_factor, prm.n_steps,
             ):  # fmt: skip
                 version += 1
