@@ -44,7 +44,8 @@ def push_and_mode_count(buffer, counts, freq, fill, head, mode, state):
     counts[state] = c
     freq[c - 1] -= 1
     freq[c] += 1
-    return fill, (head + 1) % k_b, max(mode, c)
+    head = head + 1 if head + 1 < k_b else 0  # (no modulo: a division costs a step's worth)
+    return fill, head, max(mode, c)
 
 
 @nb.njit(cache=True, inline="always")

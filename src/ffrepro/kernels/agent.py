@@ -202,7 +202,7 @@ def _runtime_lane(next_state, reward, flags, tabs, slips, prm, rt, ep, lane):
                 rt.sample_u[lane, head, 1] = ACTION_DELTAS[a, 1]
                 rt.sample_d[lane, head, 0] = tabs.row[s2] - tabs.row[s]
                 rt.sample_d[lane, head, 1] = tabs.col[s2] - tabs.col[s]
-                head = (head + 1) % n_samples
+                head = head + 1 if head + 1 < n_samples else 0
                 fill = min(fill + 1, n_samples)
                 since += armed
         # Q-learning: the real transition and the feedback of a blocked proposal (SPEC §2, §4)
