@@ -70,9 +70,10 @@ def reward_curves(
     holding ``reward_mean``, ``reward_low``, ``reward_high``.
     """
     sns.set_theme(style="whitegrid")
-    palette = sns.color_palette("colorblind")
+    base = sns.color_palette("colorblind")
+    palette = [base[i] for i in (0, 1, 2, 4, 3, 5, 6, 7, 8, 9)]  # orange and vermillion apart
     fig, axes = plt.subplots(
-        len(panels), 1, figsize=(11, 2.9 * len(panels)), squeeze=False, sharex=True
+        len(panels), 1, figsize=(11, max(4.5, 2.9 * len(panels))), squeeze=False, sharex=True
     )
     for ax, (title, lines) in zip(axes[:, 0], panels, strict=True):
         shade_periods(ax, periods)
@@ -84,7 +85,10 @@ def reward_curves(
             ax.fill_between(x, c["reward_low"], c["reward_high"], color=colour, alpha=0.2, lw=0)
         ax.set_title(title, fontsize=10, pad=14)
         ax.set_ylabel("cumulative reward")
-        ax.legend(loc="lower right", fontsize=8, framealpha=0.9)
+        if len(lines) > 2:  # many lines: the legend beside the plot, off the curves
+            ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, framealpha=0.9)
+        else:
+            ax.legend(loc="lower right", fontsize=8, framealpha=0.9)
     axes[-1, 0].set_xlabel("episode")
     names = ", ".join(f"{k} = {n}" for k, n in enumerate(SLIP_NAMES))
     fig.suptitle(
