@@ -25,6 +25,7 @@ a test checks that both faces agree.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
@@ -119,8 +120,21 @@ class TransitionTables:
 def transition_tables(
     holes: np.ndarray, goal: tuple[int, int], rewards: Rewards = PAPER_REWARDS
 ) -> TransitionTables:
-    """Tabulate :func:`slide` for every number of cells (1..4), state and action."""
-    height, width = holes.shape
+    """Tabulate :func:`slide` for every number of cells (1..4), state and action.
+
+    Tables are cached per map, goal and rewards (checking a map and building its world both need
+    them): the arrays are shared, so callers only read them.
+    """
+    holes = np.ascontiguousarray(holes, dtype=bool)
+    return _tabulate(holes.tobytes(), holes.shape, tuple(goal), Rewards(*rewards))
+
+
+@lru_cache(maxsize=8)
+def _tabulate(
+    holes_bytes: bytes, shape: tuple[int, int], goal: tuple[int, int], rewards: Rewards
+) -> TransitionTables:
+    holes = np.frombuffer(holes_bytes, dtype=bool).reshape(shape)
+    height, width = shape
     n = height * width
     shape = (MAX_SLIP + 1, n, 4)
     next_state = np.empty(shape, np.int32)

@@ -150,7 +150,8 @@ def _runtime_lane(next_state, reward, flags, tabs, slips, prm, rt, ep, lane):
     """One lane of :func:`runtime_steps`; returns 1 if it is paused for retraining.
 
     The lane's scalars live in locals while it runs and are written back when it stops. The
-    cheap cases of the Fear Field look-up are written out in line: a call costs more here.
+    Fear Field look-up is written out in line at its three uses: the same three lines as an
+    ``inline="always"`` helper (which calls ``_ff_compute``) measured every variant 2x slower.
     """
     if rt.due[lane]:
         return 1
