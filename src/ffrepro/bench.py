@@ -8,7 +8,9 @@ Measured on the shipped 100 x 100 lake with the paper's hyperparameters:
   plain-Python reference (:mod:`ffrepro.reference`) on the same work, in the same run;
 - seconds per batched retraining round of 200 lanes (1000 samples, 100 epochs, batch 6).
 
-Compilation is not timed: every loop runs once on a small problem first.
+Compilation is not timed: every loop runs once on a small problem first. The compiled loops'
+figures are the best of ``--repeat`` runs (as ``timeit`` advises: slower runs measure the rest of
+the machine); every run gives the same numbers, only the time differs.
 """
 
 from __future__ import annotations
@@ -44,6 +46,11 @@ def _timed(fn, *args) -> float:
     return time.perf_counter() - start
 
 
+def _same_work(steps: list[np.ndarray]) -> None:
+    if any(not np.array_equal(steps[0], other) for other in steps[1:]):
+        raise RuntimeError("repeated runs differ: the loop is not deterministic")
+
+
 def bench_env(world, lanes: int, steps: int, gym_steps: int) -> dict[str, float]:
     lake = world.lake
     slips = np.arange(lanes, dtype=np.int64) % 4
@@ -68,7 +75,9 @@ def bench_env(world, lanes: int, steps: int, gym_steps: int) -> dict[str, float]
     }
 
 
-def bench_agents(world, cfg, tests: int, episodes: int, ref_episodes: int) -> dict[str, float]:
+def bench_agents(
+    world, cfg, tests: int, episodes: int, ref_episodes: int, repeat: int
+) -> dict[str, float]:
     prm = Params.from_config(cfg)
     settings = PretrainSettings.from_config(cfg.curriculum, cfg.model, cfg.qlearning)
     seeds = np.random.SeedSequence(cfg.seed).spawn(tests)
@@ -77,8 +86,10 @@ def bench_agents(world, cfg, tests: int, episodes: int, ref_episodes: int) -> di
     small = PretrainSettings(**{**settings.__dict__, "episodes": 20, "n_e": 1, "tasks": 5})
     pretrain(world, small, prm, cfg.model, seeds[:1], quiet=True)
 
-    pre = pretrain(world, settings, prm, cfg.model, seeds, quiet=True)
-    fast = pre.steps.sum() / pre.loop_seconds
+    runs = [pretrain(world, settings, prm, cfg.model, seeds, quiet=True) for _ in range(repeat)]
+    pre = runs[0]
+    _same_work([run.steps for run in runs])
+    fast = pre.steps.sum() / min(run.loop_seconds for run in runs)
     out["pretrain_lane_steps_per_s"] = fast
     # the reference on the first episodes of one test's pretraining
     models = DynamicsModels(len(seeds), np.zeros(len(seeds), np.int64))
@@ -98,8 +109,13 @@ def bench_agents(world, cfg, tests: int, episodes: int, ref_episodes: int) -> di
     slips = np.repeat([0, 1, 0, 2, 0, 3, 0], max(1, episodes // 7))
     for variant in variants_from_config(cfg.agent.variants):
         adapt(world, pre, [variant], slips[:2], prm, cfg.model, cfg.exploration.k_b, seeds)
-        res = adapt(world, pre, [variant], slips, prm, cfg.model, cfg.exploration.k_b, seeds)
-        fast = res.episodes.steps.sum() / res.loop_seconds
+        runs = [
+            adapt(world, pre, [variant], slips, prm, cfg.model, cfg.exploration.k_b, seeds)
+            for _ in range(repeat)
+        ]
+        res = runs[0]
+        _same_work([run.episodes.steps for run in runs])
+        fast = res.episodes.steps.sum() / min(run.loop_seconds for run in runs)
         out[f"runtime_{variant.name}_lane_steps_per_s"] = fast
         q = pre.q[0].copy()
         ref_slips = np.repeat([0, 3], ref_episodes // 2)
@@ -120,6 +136,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--tests", type=int, default=50, help="lanes per variant (tests)")
     parser.add_argument("--episodes", type=int, default=700, help="runtime episodes")
     parser.add_argument("--reference-episodes", type=int, default=40)
+    parser.add_argument("--repeat", type=int, default=3, help="runs of each compiled loop")
     parser.add_argument("--lanes", type=int, default=200, help="lanes of the core benchmark")
     parser.add_argument("--steps", type=int, default=200_000, help="steps per lane (core)")
     parser.add_argument("--gym-steps", type=int, default=50_000)
@@ -133,7 +150,9 @@ def main(argv: list[str] | None = None) -> None:
     if "env" not in args.skip:
         results |= bench_env(world, args.lanes, args.steps, args.gym_steps)
     if "agents" not in args.skip:
-        results |= bench_agents(world, cfg, args.tests, args.episodes, args.reference_episodes)
+        results |= bench_agents(
+            world, cfg, args.tests, args.episodes, args.reference_episodes, args.repeat
+        )
     if "retraining" not in args.skip:
         benchmark_retraining(n_lanes=4)  # warm-up
         results["retraining_seconds_per_round"] = benchmark_retraining(n_lanes=args.retrain_lanes)

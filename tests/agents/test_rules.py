@@ -20,21 +20,22 @@ from ffrepro.kernels.rng import seed_lanes
 
 def test_greedy_breaks_ties_at_random_among_maximal_values_only():
     rng = seed_lanes(3, 1)
-    picks = [greedy(np.array([1.0, 3.0, 3.0, 0.0]), 0b1111, rng, 0) for _ in range(2000)]
+    q = np.array([[9.0, 9.0, 9.0, 9.0], [1.0, 3.0, 3.0, 0.0]])  # state 1's row
+    picks = [greedy(q, 1, 0b1111, rng, 0) for _ in range(2000)]
     counts = np.bincount(picks, minlength=4)
     assert counts[0] == counts[3] == 0
     assert abs(counts[1] - 1000) < 150  # about half each
     # the mask restricts the choice: without actions 1 and 2 the best is 0
-    assert greedy(np.array([1.0, 3.0, 3.0, 0.0]), 0b1001, rng, 0) == 0
+    assert greedy(q, 1, 0b1001, rng, 0) == 0
 
 
 def test_epsilon_greedy_explores_at_rate_epsilon():
     rng = seed_lanes(4, 1)
-    q = np.array([0.0, 0.0, 5.0, 0.0])
-    picks = np.array([propose(q, 0.4, rng, 0) for _ in range(4000)])
+    q = np.array([[0.0, 0.0, 5.0, 0.0]])
+    picks = np.array([propose(q, 0, 0.4, rng, 0) for _ in range(4000)])
     # greedy 2 with prob 0.6 + 0.4 / 4
     assert abs((picks == 2).mean() - 0.7) < 0.03
-    assert all(propose(q, 0.0, rng, 0) == 2 for _ in range(100))
+    assert all(propose(q, 0, 0.0, rng, 0) == 2 for _ in range(100))
 
 
 def test_linear_epsilon_schedule_of_table3():
@@ -59,12 +60,12 @@ def test_instantaneous_width_eq5_with_strict_threshold(error, lambda_bar, alpha,
 
 def test_width_grows_at_once_and_returns_to_zero_exactly_n_steps_after_the_last_error():
     n_steps = 800
-    seen = new_width_memory(1)
+    seen = new_width_memory(1)[0]
     widths = []
     for t in range(2000):
         inst = {10: 2, 300: 3, 400: 1}.get(t, 0)
-        record_width(seen, 0, 0, t, inst)
-        widths.append(effective_width(seen, 0, 0, t, n_steps))
+        record_width(seen, 0, t, inst)
+        widths.append(effective_width(seen, 0, t, n_steps))
     widths = np.array(widths)
     assert (widths[:10] == 0).all()
     assert widths[10] == 2 and widths[300] == 3  # at once
@@ -75,40 +76,32 @@ def test_width_grows_at_once_and_returns_to_zero_exactly_n_steps_after_the_last_
 
 
 def test_adaptive_exploration_mode_rule_and_fifo():
-    k_b = 4
-    buffer, counts, freq = (
-        np.zeros(k_b, np.int64),
-        np.zeros(50, np.int64),
-        np.zeros(k_b + 1, np.int64),
-    )
-    fill = head = mode = 0
-    n_reps = []
-    for s in (5, 6, 5, 7, 5):
-        fill, head, mode = ae.push_and_mode_count(buffer, counts, freq, fill, head, mode, s)
-        n_reps.append(mode)
-    # buffers: [5] [5 6] [5 6 5] [5 6 5 7] [6 5 7 5] (oldest 5 dropped, the new 5 added)
-    assert n_reps == [1, 1, 2, 2, 2]
-    assert [ae.adapted_epsilon(n, 3, 0.1) for n in (1, 2, 3, 4)] == [0.0, 0.0, 0.1, 0.1]
-    fill, head, mode = ae.push_and_mode_count(buffer, counts, freq, fill, head, mode, 5)
-    assert mode == 3  # [5 7 5 5]
-    fill, head, mode = ae.push_and_mode_count(buffer, counts, freq, fill, head, mode, 9)
-    assert mode == 2  # dropping the only mode: [7 5 5 9]
-    fill, head, mode = ae.clear(buffer, counts, freq, fill)  # episode start: emptied
-    assert (fill, head, mode) == (0, 0, 0) and counts.sum() == 0
-    fill, head, mode = ae.push_and_mode_count(buffer, counts, freq, fill, head, mode, 5)
-    assert mode == 1
+    k_b, n_loop = 4, 2
+    buffer, counts = np.zeros(k_b, np.int64), np.zeros(50, np.int64)
+    fill = head = looping = 0
+    epsilons = []
+    for s in (5, 6, 5, 7, 5, 6, 8, 9):
+        fill, head, looping = ae.push(buffer, counts, fill, head, looping, s, n_loop)
+        epsilons.append(ae.adapted_epsilon(looping, 0.1))
+    # buffers and their mode counts n_rep:
+    # [5] 1, [5 6] 1, [5 6 5] 2, [5 6 5 7] 2, [6 5 7 5] 2, [5 7 5 6] 2, [7 5 6 8] 1, [5 6 8 9] 1
+    assert epsilons == [0.0, 0.0, 0.1, 0.1, 0.1, 0.1, 0.0, 0.0]
+    fill, head, looping = ae.push(buffer, counts, fill, head, looping, 6, n_loop)
+    assert looping == 1  # [6 8 9 6]
+    fill, head, looping = ae.clear(buffer, counts, fill)  # episode start: emptied
+    assert (fill, head, looping) == (0, 0, 0) and counts.sum() == 0
+    fill, head, looping = ae.push(buffer, counts, fill, head, looping, 6, n_loop)
+    assert looping == 0  # the 6 before the episode start is forgotten
 
 
 @settings(max_examples=200, deadline=None)
-@given(st.lists(st.integers(0, 6), max_size=60), st.integers(1, 8))
-def test_mode_count_equals_a_counter_over_the_last_k_b_states(states, k_b):
-    buffer, counts, freq = (
-        np.zeros(k_b, np.int64),
-        np.zeros(7, np.int64),
-        np.zeros(k_b + 1, np.int64),
-    )
-    fill = head = mode = 0
+@given(st.lists(st.integers(0, 6), max_size=60), st.integers(1, 8), st.integers(1, 4))
+def test_looping_states_agree_with_a_counter_over_the_last_k_b_states(states, k_b, n_loop):
+    buffer, counts = np.zeros(k_b, np.int64), np.zeros(7, np.int64)
+    fill = head = looping = 0
     for i, s in enumerate(states):
-        fill, head, mode = ae.push_and_mode_count(buffer, counts, freq, fill, head, mode, s)
-        window = states[max(0, i + 1 - k_b) : i + 1]
-        assert mode == max(Counter(window).values())
+        fill, head, looping = ae.push(buffer, counts, fill, head, looping, s, n_loop)
+        window = Counter(states[max(0, i + 1 - k_b) : i + 1])
+        assert looping == sum(c >= n_loop for c in window.values())
+        # the paper's rule: explore when the mode occurs at least n_loop times
+        assert (ae.adapted_epsilon(looping, 0.1) > 0) == (max(window.values()) >= n_loop)

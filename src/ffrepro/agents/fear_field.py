@@ -65,52 +65,53 @@ def instantaneous_width(error, lambda_bar, safety_factor):
 
 
 @nb.njit(cache=True, inline="always")
-def record_width(last_seen, lane, j, t, width):
+def record_width(last_seen, j, t, width):
     """Remember that at step ``t`` dimension ``j`` had instantaneous width ``width``.
 
-    ``last_seen[lane, j, w]`` is the last step whose width was exactly ``w``: the largest ``w``
-    seen within the window is then the window's maximum (Eq. 8).
+    ``last_seen[j, w]`` is the last step whose width was exactly ``w``: the largest ``w`` seen
+    within the window is then the window's maximum (Eq. 8).
     """
     if width > 0:
-        last_seen[lane, j, width] = t
+        last_seen[j, width] = t
 
 
 @nb.njit(cache=True, inline="always")
-def effective_width(last_seen, lane, j, t, n_steps, upto=MAX_WIDTH):
+def effective_width(last_seen, j, t, n_steps, upto=MAX_WIDTH):
     """Eq. 8: the largest width seen in the steps ``t - n_steps + 1 .. t`` (none above ``upto``)."""
     for w in range(upto, 0, -1):
-        if last_seen[lane, j, w] > t - n_steps:
+        if last_seen[j, w] > t - n_steps:
             return w
     return 0
 
 
 @nb.njit(cache=True, inline="always")
-def update_widths(last_seen, widths, lane, t, err_row, err_col, lambda_bar, safety_factor, n_steps):
-    """After step ``t``: record both dimensions' errors and update the effective ``widths``.
+def update_widths(last_seen, widths, t, err_row, err_col, lambda_bar, safety_factor, n_steps):
+    """After step ``t``: record both dimensions' errors and update the effective ``widths`` (2,).
 
     The window's maximum only needs a search when the current width may have left the window
     (a new width at least as large replaces it at once). Returns True when a width changed.
     """
     w_row = instantaneous_width(err_row, lambda_bar, safety_factor)
     w_col = instantaneous_width(err_col, lambda_bar, safety_factor)
-    if w_row == 0 and w_col == 0 and widths[lane, 0] == 0 and widths[lane, 1] == 0:
+    if w_row == 0 and w_col == 0 and widths[0] == 0 and widths[1] == 0:
         return False  # no error and no Fear Field: the window max stays 0
     changed = False
     for j in range(2):
         w = w_row if j == 0 else w_col
-        record_width(last_seen, lane, j, t, w)
-        current = widths[lane, j]
+        record_width(last_seen, j, t, w)
+        current = widths[j]
         if w >= current:
             new = w  # grows at once; nothing older in the window can be larger
-        elif last_seen[lane, j, current] > t - n_steps:
+        elif last_seen[j, current] > t - n_steps:
             new = current  # still seen within the window
         else:
-            new = effective_width(last_seen, lane, j, t, n_steps, current - 1)
+            new = effective_width(last_seen, j, t, n_steps, current - 1)
         changed |= new != current
-        widths[lane, j] = new
+        widths[j] = new
     return changed
 
 
 def new_width_memory(n_lanes: int) -> np.ndarray:
-    """``last_seen`` for :func:`record_width`: no width seen yet."""
+    """``last_seen`` of :func:`record_width` for ``n_lanes`` lanes ``(L, 2, MAX_WIDTH + 1)``: no
+    width seen yet."""
     return np.full((n_lanes, 2, MAX_WIDTH + 1), -(2**62), np.int64)

@@ -17,20 +17,24 @@ from ffrepro.kernels.rng import integer, uniform
 
 
 @nb.njit(cache=True, inline="always")
-def greedy(q_row, mask, rng, lane):
-    """Action of highest value among the bits of ``mask``; ties at random."""
+def greedy(q, s, mask, rng, lane):
+    """Action of highest ``q[s, a]`` among the bits of ``mask``; ties at random.
+
+    The rules take the table and the state rather than the row ``q[s]``: a row view would cost
+    a reference count every step (see :mod:`ffrepro.kernels.borrow`).
+    """
     best = -np.inf
     n_best = 0
     for a in range(4):
         if mask >> a & 1:
-            if q_row[a] > best:
-                best = q_row[a]
+            if q[s, a] > best:
+                best = q[s, a]
                 n_best = 1
-            elif q_row[a] == best:
+            elif q[s, a] == best:
                 n_best += 1
     pick = integer(rng, lane, n_best) if n_best > 1 else 0
     for a in range(4):
-        if mask >> a & 1 and q_row[a] == best:
+        if mask >> a & 1 and q[s, a] == best:
             if pick == 0:
                 return a
             pick -= 1
@@ -38,20 +42,20 @@ def greedy(q_row, mask, rng, lane):
 
 
 @nb.njit(cache=True, inline="always")
-def propose(q_row, epsilon, rng, lane):
+def propose(q, s, epsilon, rng, lane):
     """Epsilon-greedy proposal over all four actions (no random draw when ``epsilon == 0``)."""
     if epsilon > 0.0 and uniform(rng, lane) < epsilon:
         return integer(rng, lane, 4)
-    return greedy(q_row, 0b1111, rng, lane)
+    return greedy(q, s, 0b1111, rng, lane)
 
 
 @nb.njit(cache=True, inline="always")
-def max_over(q_row, mask):
-    """``max`` of ``q_row`` over the bits of ``mask`` (the bootstrap of the target)."""
+def max_over(q, s, mask):
+    """``max`` of ``q[s]`` over the bits of ``mask`` (the bootstrap of the target)."""
     best = -np.inf
     for a in range(4):
-        if mask >> a & 1 and q_row[a] > best:
-            best = q_row[a]
+        if mask >> a & 1 and q[s, a] > best:
+            best = q[s, a]
     return best
 
 

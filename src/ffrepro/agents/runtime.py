@@ -101,8 +101,7 @@ def new_runtime_state(
         visit_fill=zeros(n_lanes),
         visit_head=zeros(n_lanes),
         visit_counts=zeros(n_lanes, n_states),
-        visit_freq=zeros(n_lanes, k_b + 1),
-        visit_mode=zeros(n_lanes),
+        visit_looping=zeros(n_lanes),
         rng=rng,
     )
     for lane in range(n_lanes):

@@ -117,7 +117,7 @@ def allowed_mask(shield_ok, ff_ok):
 
 
 @nb.njit(cache=True, inline="always")
-def choose(q_row, proposal, shield_ok, ff_ok, rng, lane):
+def choose(q, s, proposal, shield_ok, ff_ok, rng, lane):
     """Execute the proposal if allowed, else the allowed action of highest Q (§3.4, SPEC §4).
 
     Returns ``(action, blocked_by, infeasible)``: ``blocked_by`` is 0 (not blocked or executed
@@ -128,7 +128,7 @@ def choose(q_row, proposal, shield_ok, ff_ok, rng, lane):
         return proposal, 0, False
     if shield_ok == 0:
         return proposal, 0, True
-    action = greedy(q_row, allowed_mask(shield_ok, ff_ok), rng, lane)
+    action = greedy(q, s, allowed_mask(shield_ok, ff_ok), rng, lane)
     if action == proposal:  # allowed once the Fear Field condition was dropped
         return action, 0, False
     blocked_by = 1 if not (shield_ok >> proposal & 1) else 2

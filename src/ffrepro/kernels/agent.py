@@ -27,6 +27,7 @@ from ffrepro.agents.shield import (
     shield_masks,
 )
 from ffrepro.envs.lake import ACTION_DELTAS, FLAG_GOAL, FLAG_HOLE
+from ffrepro.kernels.borrow import borrow
 from ffrepro.kernels.lake import cells_to_move
 from ffrepro.kernels.rng import integer
 
@@ -100,8 +101,7 @@ class Runtime(NamedTuple):
     visit_fill: np.ndarray  # (L,) int64
     visit_head: np.ndarray  # (L,) int64
     visit_counts: np.ndarray  # (L, S) int64
-    visit_freq: np.ndarray  # (L, k_b + 1) int64 states per occurrence count
-    visit_mode: np.ndarray  # (L,) int64 n_rep of the buffer
+    visit_looping: np.ndarray  # (L,) int64 states seen n_loop times in the buffer (see ae.push)
     rng: np.ndarray  # (L,) uint64
 
 
@@ -149,41 +149,43 @@ def runtime_steps(next_state, reward, flags, tabs, slips, prm, rt, ep):
 def _runtime_lane(next_state, reward, flags, tabs, slips, prm, rt, ep, lane):
     """One lane of :func:`runtime_steps`; returns 1 if it is paused for retraining.
 
-    The lane's scalars live in locals while it runs and are written back when it stops. The
-    Fear Field look-up is written out in line at its three uses: the same three lines as an
-    ``inline="always"`` helper (which calls ``_ff_compute``) measured every variant 2x slower.
+    While it runs, the lane keeps its scalars in locals, works on copies of its small arrays (a
+    few bytes each, they share cache lines with other lanes') and on borrowed views of its large
+    ones (:mod:`ffrepro.kernels.borrow`); it writes them back when it stops. The Fear Field
+    look-up is written out in line at its three uses: the same lines as an ``inline="always"``
+    helper (which calls ``_ff_compute``) measured every variant 2x slower.
     """
     if rt.due[lane]:
         return 1
     n_episodes = slips.shape[0]
     n_samples = rt.sample_u.shape[1]
-    q = rt.q[lane]
-    cells = rt.cells[lane]
-    shield_mask = rt.shield_mask[lane]
-    ff_mask, ff_stamp, widths = rt.ff_mask[lane], rt.ff_stamp[lane], rt.widths[lane]
+    q, cells = borrow(rt.q[lane]), borrow(rt.cells[lane])
+    shield_mask, ff_mask = borrow(rt.shield_mask[lane]), borrow(rt.ff_mask[lane])
+    ff_stamp, widths_seen = borrow(rt.ff_stamp[lane]), borrow(rt.widths_seen[lane])
+    own_rng, own_widths = rt.rng[lane : lane + 1].copy(), rt.widths[lane].copy()
+    rng, widths = borrow(own_rng), borrow(own_widths)
     shield, ff, adaptive = rt.use_shield[lane], rt.use_ff[lane], rt.use_adaptive[lane]
     aware = shield and prm.shield_aware
     s, t_episode, e, t_robot = rt.pos[lane], rt.t_episode[lane], rt.episode[lane], rt.t_robot[lane]
     epsilon, armed, since = rt.epsilon[lane], rt.armed[lane], rt.since_mismatch[lane]
     head, fill = rt.sample_head[lane], rt.sample_fill[lane]
     version = rt.ff_version[lane]
-    visit_buffer, visit_counts = rt.visit_buffer[lane], rt.visit_counts[lane]
-    visit_freq = rt.visit_freq[lane]
-    v_fill, v_head, v_mode = rt.visit_fill[lane], rt.visit_head[lane], rt.visit_mode[lane]
+    visit_buffer, visit_counts = borrow(rt.visit_buffer[lane]), borrow(rt.visit_counts[lane])
+    v_fill, v_head, looping = rt.visit_fill[lane], rt.visit_head[lane], rt.visit_looping[lane]
     total, n_steps, n_shield, n_ff, n_infeasible, w_row, w_col = 0.0, 0, 0, 0, 0, 0, 0
     paused = 0
     while e < n_episodes:
         d_row, d_col = widths[0], widths[1]
         # propose, check, execute (§3.4, §5, Fig. 1)
-        proposal = propose(q[s], epsilon, rt.rng, lane)
+        proposal = propose(q, s, epsilon, rng, 0)
         shield_ok = shield_mask[s] if shield else ALL_ACTIONS
         ff_ok = (
             ALL_ACTIONS if d_row == 0 and d_col == 0
             else ff_mask[s] if ff_stamp[s] == version
             else _ff_compute(tabs, cells, widths, ff_mask, ff_stamp, version, s)
         )  # fmt: skip
-        a, blocked_by, infeasible = choose(q[s], proposal, shield_ok, ff_ok, rt.rng, lane)
-        m = cells_to_move(rt.rng, lane, slips[e], prm.slip_prob)
+        a, blocked_by, infeasible = choose(q, s, proposal, shield_ok, ff_ok, rng, 0)
+        m = cells_to_move(rng, 0, slips[e], prm.slip_prob)
         s2, r, f = next_state[m - 1, s, a], reward[m - 1, s, a], flags[m - 1, s, a]
         terminated = (f & (FLAG_HOLE | FLAG_GOAL)) != 0
         # model check, Fear Field widths, samples (Algorithm 1)
@@ -192,7 +194,7 @@ def _runtime_lane(next_state, reward, flags, tabs, slips, prm, rt, ep, lane):
             err_row = abs(tabs.row[p] - tabs.row[s2])
             err_col = abs(tabs.col[p] - tabs.col[s2])
             if ff and (err_row or err_col or d_row or d_col) and update_widths(
-                rt.widths_seen, rt.widths, lane, t_robot, err_row, err_col,
+                widths_seen, widths, t_robot, err_row, err_col,
                 prm.lambda_bar, prm.safety_factor, prm.n_steps,
             ):  # fmt: skip
                 version += 1
@@ -218,7 +220,7 @@ def _runtime_lane(next_state, reward, flags, tabs, slips, prm, rt, ep, lane):
                     else _ff_compute(tabs, cells, widths, ff_mask, ff_stamp, version, s2)
                 )  # fmt: skip
                 mask2 = allowed_mask(shield_mask[s2], ff2)
-            target = td_target(r, prm.gamma, max_over(q[s2], mask2), False)
+            target = td_target(r, prm.gamma, max_over(q, s2, mask2), False)
         if blocked_by:
             mask1 = ALL_ACTIONS
             if aware:
@@ -229,7 +231,7 @@ def _runtime_lane(next_state, reward, flags, tabs, slips, prm, rt, ep, lane):
                 )  # fmt: skip
                 mask1 = allowed_mask(shield_mask[s], ff1)
             fb = prm.feedback_shield if blocked_by == 1 else prm.feedback_fear_field
-            fb_target = td_target(fb, prm.gamma, max_over(q[s], mask1), False)
+            fb_target = td_target(fb, prm.gamma, max_over(q, s, mask1), False)
             q[s, proposal] += prm.alpha * (fb_target - q[s, proposal])
         q[s, a] += prm.alpha * (target - q[s, a])
         # records of the episode so far
@@ -241,10 +243,10 @@ def _runtime_lane(next_state, reward, flags, tabs, slips, prm, rt, ep, lane):
         w_row += d_row
         w_col += d_col
         if adaptive:
-            v_fill, v_head, v_mode = ae.push_and_mode_count(
-                visit_buffer, visit_counts, visit_freq, v_fill, v_head, v_mode, s2
+            v_fill, v_head, looping = ae.push(
+                visit_buffer, visit_counts, v_fill, v_head, looping, s2, prm.n_loop
             )
-            epsilon = ae.adapted_epsilon(v_mode, prm.n_loop, prm.epsilon_adapt)
+            epsilon = ae.adapted_epsilon(looping, prm.epsilon_adapt)
         t_robot += 1
         t_episode += 1
         s = s2
@@ -265,15 +267,15 @@ def _runtime_lane(next_state, reward, flags, tabs, slips, prm, rt, ep, lane):
             ep.outcome[lane, e] = (GOAL if f & FLAG_GOAL else HOLE) if terminated else TIMEOUT
             e += 1
             t_episode, s, epsilon = 0, 0, 0.0  # the next episode starts at (0, 0)
-            v_fill, v_head, v_mode = ae.clear(visit_buffer, visit_counts, visit_freq, v_fill)
+            v_fill, v_head, looping = ae.clear(visit_buffer, visit_counts, v_fill)
         if due:
             paused = 1
             break
     rt.pos[lane], rt.t_episode[lane], rt.episode[lane], rt.t_robot[lane] = s, t_episode, e, t_robot
     rt.epsilon[lane], rt.armed[lane], rt.since_mismatch[lane] = epsilon, armed, since
     rt.sample_head[lane], rt.sample_fill[lane] = head, fill
-    rt.ff_version[lane] = version
-    rt.visit_fill[lane], rt.visit_head[lane], rt.visit_mode[lane] = v_fill, v_head, v_mode
+    rt.ff_version[lane], rt.rng[lane], rt.widths[lane] = version, own_rng[0], own_widths
+    rt.visit_fill[lane], rt.visit_head[lane], rt.visit_looping[lane] = v_fill, v_head, looping
     rt.due[lane] = paused == 1
     return paused
 
@@ -291,23 +293,30 @@ class Pretraining(NamedTuple):
     rng: np.ndarray  # (L,) uint64
 
 
+class _Instances(NamedTuple):
+    """One pretraining lane's instances while its loop runs (copies: see :func:`_pretrain_lane`)."""
+
+    pos: np.ndarray  # (E,) int64
+    t_episode: np.ndarray  # (E,) int64
+    episode_of: np.ndarray  # (E,) int64
+    rng: np.ndarray  # (1,) uint64
+
+
 @nb.njit(cache=True)
-def _start_episode(pt, lane, i, task_offsets, task_cells, n_e, epsilon0, decay, ep_epsilon):
-    """Give instance ``i`` the next episode: its start (curriculum, Eq. 12) and epsilon."""
-    e = pt.next_episode[lane]
-    pt.next_episode[lane] += 1
-    pt.episode_of[lane, i] = e
-    pt.t_episode[lane, i] = 0
+def _start_episode(inst, i, e, visits, task_offsets, task_cells, n_e, epsilon0, decay, epsilon):
+    """Give instance ``i`` episode ``e``: its start (curriculum, Eq. 12) and ``epsilon[e]``."""
+    inst.episode_of[i] = e
+    inst.t_episode[i] = 0
     n_tasks = task_offsets.shape[0] - 2
     if n_e > 0 and e < n_e * n_tasks:  # curriculum task i = min(e // n_e + 1, 200)
         task = min(e // n_e + 1, n_tasks)
         lo, hi = task_offsets[task], task_offsets[task + 1]
-        start = task_cells[lo + integer(pt.rng, lane, hi - lo)]
+        start = task_cells[lo + integer(inst.rng, 0, hi - lo)]
     else:
         start = 0
-    pt.pos[lane, i] = start
-    pt.visits[lane, start] += 1
-    ep_epsilon[lane, e] = linear_epsilon(epsilon0, decay, e)
+    inst.pos[i] = start
+    visits[start] += 1
+    epsilon[e] = linear_epsilon(epsilon0, decay, e)
 
 
 @nb.njit(cache=True, parallel=True)
@@ -352,62 +361,78 @@ def pretrain_steps(
 def _pretrain_lane(next_state, reward, flags, shaping_before, shaping_after, prm, n_episodes,
                    task_offsets, task_cells, n_e, epsilon0, decay, pt, ep_reward, ep_steps,
                    ep_outcome, ep_epsilon, budget, lane):  # fmt: skip
-    """One lane of :func:`pretrain_steps`; returns 1 if it has not finished."""
+    """One lane of :func:`pretrain_steps`; returns 1 if it has not finished.
+
+    As in :func:`_runtime_lane`, the lane works on copies of its small per-lane arrays and on
+    borrowed views of its large ones.
+    """
     n_envs = pt.pos.shape[1]
     pending_s = np.empty(2 * n_envs, np.int64)
     pending_a = np.empty(2 * n_envs, np.int64)
     pending_target = np.empty(2 * n_envs, np.float64)
     old = np.empty(2 * n_envs, np.float64)
-    q = pt.q[lane]
-    shield_mask = pt.shield_mask[lane]
-    if pt.next_episode[lane] == 0:
+    q, shield_mask = borrow(pt.q[lane]), borrow(pt.shield_mask[lane])
+    visits, epsilon = borrow(pt.visits[lane]), borrow(ep_epsilon[lane])
+    rewards, steps = borrow(ep_reward[lane]), borrow(ep_steps[lane])
+    outcomes = borrow(ep_outcome[lane])
+    own = _Instances(
+        pt.pos[lane].copy(), pt.t_episode[lane].copy(), pt.episode_of[lane].copy(),
+        pt.rng[lane : lane + 1].copy(),
+    )  # fmt: skip
+    inst = _Instances(
+        borrow(own.pos), borrow(own.t_episode), borrow(own.episode_of), borrow(own.rng)
+    )
+    rng = inst.rng
+    next_episode = pt.next_episode[lane]
+    if next_episode == 0:
         for i in range(n_envs):
             _start_episode(
-                pt, lane, i, task_offsets, task_cells, n_e, epsilon0, decay, ep_epsilon
+                inst, i, i, visits, task_offsets, task_cells, n_e, epsilon0, decay, epsilon
             )
+        next_episode = n_envs
     for _ in range(budget):
         n_pending = 0
         active = 0
         for i in range(n_envs):
-            e = pt.episode_of[lane, i]
+            e = inst.episode_of[i]
             if e < 0:
                 continue
             active += 1
-            s = pt.pos[lane, i]
-            proposal = propose(q[s], ep_epsilon[lane, e], pt.rng, lane)
+            s = inst.pos[i]
+            proposal = propose(q, s, epsilon[e], rng, 0)
             shield_ok = shield_mask[s]
-            a, blocked_by, _ = choose(q[s], proposal, shield_ok, ALL_ACTIONS, pt.rng, lane)
-            m = cells_to_move(pt.rng, lane, 0, 1.0)
+            a, blocked_by, _ = choose(q, s, proposal, shield_ok, ALL_ACTIONS, rng, 0)
+            m = cells_to_move(rng, 0, 0, 1.0)
             s2, r, f = next_state[m - 1, s, a], reward[m - 1, s, a], flags[m - 1, s, a]
             terminated = (f & (FLAG_HOLE | FLAG_GOAL)) != 0
             shaping = shaping_after[s2] - shaping_before[s]
             mask2 = allowed_mask(shield_mask[s2], ALL_ACTIONS) if prm.shield_aware else ALL_ACTIONS
             pending_s[n_pending], pending_a[n_pending] = s, a
             pending_target[n_pending] = td_target(
-                r + shaping, prm.gamma, max_over(q[s2], mask2), terminated
+                r + shaping, prm.gamma, max_over(q, s2, mask2), terminated
             )
             n_pending += 1
             if blocked_by:
                 mask1 = shield_ok if prm.shield_aware else ALL_ACTIONS
                 pending_s[n_pending], pending_a[n_pending] = s, proposal
                 pending_target[n_pending] = td_target(
-                    prm.feedback_shield, prm.gamma, max_over(q[s], mask1), False
+                    prm.feedback_shield, prm.gamma, max_over(q, s, mask1), False
                 )
                 n_pending += 1
-            ep_reward[lane, e] += r
-            ep_steps[lane, e] += 1
-            pt.visits[lane, s2] += 1
-            pt.pos[lane, i] = s2
-            pt.t_episode[lane, i] += 1
-            if terminated or pt.t_episode[lane, i] >= prm.max_episode_steps:
-                ep_outcome[lane, e] = (
-                    (GOAL if f & FLAG_GOAL else HOLE) if terminated else TIMEOUT
-                )
-                pt.episode_of[lane, i] = -1
-                if pt.next_episode[lane] < n_episodes:
+            rewards[e] += r
+            steps[e] += 1
+            visits[s2] += 1
+            inst.pos[i] = s2
+            inst.t_episode[i] += 1
+            if terminated or inst.t_episode[i] >= prm.max_episode_steps:
+                outcomes[e] = (GOAL if f & FLAG_GOAL else HOLE) if terminated else TIMEOUT
+                inst.episode_of[i] = -1
+                if next_episode < n_episodes:
                     _start_episode(
-                        pt, lane, i, task_offsets, task_cells, n_e, epsilon0, decay, ep_epsilon
-                    )
+                        inst, i, next_episode, visits, task_offsets, task_cells, n_e, epsilon0,
+                        decay, epsilon,
+                    )  # fmt: skip
+                    next_episode += 1
         if active == 0:
             break
         # synchronous update: all targets were computed from the table before this step
@@ -415,8 +440,10 @@ def _pretrain_lane(next_state, reward, flags, shaping_before, shaping_after, prm
             old[k] = q[pending_s[k], pending_a[k]]
         for k in range(n_pending):
             q[pending_s[k], pending_a[k]] += prm.alpha * (pending_target[k] - old[k])
+    pt.pos[lane], pt.t_episode[lane], pt.episode_of[lane] = own.pos, own.t_episode, own.episode_of
+    pt.rng[lane], pt.next_episode[lane] = own.rng[0], next_episode
     for i in range(n_envs):
-        if pt.episode_of[lane, i] >= 0:
+        if own.episode_of[i] >= 0:
             return 1
     return 0
 
@@ -432,7 +459,7 @@ def greedy_rollouts(next_state, flags, q, shield_mask, max_steps, rng):
     for lane in range(n_lanes):
         s = 0
         for _ in range(max_steps):
-            a = greedy(q[lane, s], allowed_mask(shield_mask[lane, s], ALL_ACTIONS), rng, lane)
+            a = greedy(q[lane], s, allowed_mask(shield_mask[lane, s], ALL_ACTIONS), rng, lane)
             s2, f = next_state[0, s, a], flags[0, s, a]
             if f & FLAG_HOLE:
                 outcome[lane] = HOLE
