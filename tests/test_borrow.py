@@ -2,8 +2,27 @@
 
 import numba as nb
 import numpy as np
+from llvmlite import ir
+from numba.core import types
+from numba.extending import intrinsic
+from numba.np.arrayobj import make_array
 
 from ffrepro.kernels.borrow import borrow
+
+
+@intrinsic
+def _meminfo_is_null(typingctx, arr):
+    def codegen(context, builder, sig, args):
+        meminfo = make_array(sig.args[0])(context, builder, args[0]).meminfo
+        return builder.icmp_unsigned("==", meminfo, ir.Constant(meminfo.type, None))
+
+    return types.boolean(arr), codegen
+
+
+@nb.njit
+def _counted(a):
+    """(borrowed view has no MemInfo, ordinary view has one)"""
+    return _meminfo_is_null(borrow(a[1])), _meminfo_is_null(a[1])
 
 
 @nb.njit
@@ -19,11 +38,6 @@ def _column_sum(a, j):
     return col.sum(), col.strides[0]
 
 
-@nb.njit
-def _borrowed(a):
-    return borrow(a)
-
-
 def test_a_borrowed_row_reads_and_writes_the_parent():
     a = np.arange(12, dtype=np.int64).reshape(3, 4)
     n, total = _write_through(a, 1, 2, 100)
@@ -37,10 +51,5 @@ def test_a_borrowed_strided_view_keeps_its_strides():
     assert total == 1 + 5 + 9 and stride == 4 * 8
 
 
-def test_a_borrowed_view_does_not_own_its_memory():
-    a = np.arange(5.0)
-    borrowed = _borrowed(a)
-    # boxed for Python, a view without a MemInfo has no owner: it does not own its data and has
-    # no base object to keep alive (an ordinary view would have one)
-    assert borrowed.base is None and not borrowed.flags.owndata
-    np.testing.assert_array_equal(borrowed, a)
+def test_a_borrowed_view_is_not_reference_counted():
+    assert _counted(np.zeros((2, 3))) == (True, False)

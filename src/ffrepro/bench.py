@@ -143,6 +143,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--retrain-lanes", type=int, default=200)
     parser.add_argument("--skip", nargs="*", default=[], choices=["env", "agents", "retraining"])
     args = parser.parse_args(argv)
+    if args.repeat < 1:
+        parser.error("--repeat must be at least 1")
     with initialize_config_dir(config_dir=CONF, version_base="1.3"):
         cfg = compose("config")
     world = build_world(load_map(cfg.env.map))

@@ -95,13 +95,21 @@ def test_adaptive_exploration_mode_rule_and_fifo():
 
 
 @settings(max_examples=200, deadline=None)
-@given(st.lists(st.integers(0, 6), max_size=60), st.integers(1, 8), st.integers(1, 4))
+@given(st.lists(st.integers(-1, 6), max_size=80), st.integers(1, 8), st.integers(1, 4))
 def test_looping_states_agree_with_a_counter_over_the_last_k_b_states(states, k_b, n_loop):
+    """``-1`` in ``states`` is an episode start: the buffer empties."""
     buffer, counts = np.zeros(k_b, np.int64), np.zeros(7, np.int64)
     fill = head = looping = 0
-    for i, s in enumerate(states):
+    episode: list[int] = []
+    for s in states:
+        if s < 0:
+            fill, head, looping = ae.clear(buffer, counts, fill)
+            episode = []
+            assert counts.sum() == 0
+            continue
         fill, head, looping = ae.push(buffer, counts, fill, head, looping, s, n_loop)
-        window = Counter(states[max(0, i + 1 - k_b) : i + 1])
+        episode.append(s)
+        window = Counter(episode[-k_b:])
         assert looping == sum(c >= n_loop for c in window.values())
         # the paper's rule: explore when the mode occurs at least n_loop times
         assert (ae.adapted_epsilon(looping, 0.1) > 0) == (max(window.values()) >= n_loop)

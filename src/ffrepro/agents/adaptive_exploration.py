@@ -28,7 +28,8 @@ def push(buffer, counts, fill, head, looping, state, n_loop):
     """Add the reached ``state``; return ``(fill, head, looping)``, ``looping`` being how many
     states occur at least ``n_loop`` times in the buffer (``n_rep >= n_loop`` iff it is > 0).
 
-    ``buffer`` (k_b,) ring of states, ``counts`` (S,) occurrences of each state.
+    ``buffer`` (k_b,) ring of states, ``counts`` (S,) occurrences of each state; ``n_loop >= 1``
+    (a state's count moves by one, so it reaches ``n_loop`` only by passing through it).
     """
     k_b = buffer.shape[0]
     if fill == k_b:  # drop the oldest

@@ -101,7 +101,7 @@ class Runtime(NamedTuple):
     visit_fill: np.ndarray  # (L,) int64
     visit_head: np.ndarray  # (L,) int64
     visit_counts: np.ndarray  # (L, S) int64
-    visit_looping: np.ndarray  # (L,) int64 states seen n_loop times in the buffer (see ae.push)
+    visit_looping: np.ndarray  # (L,) int64 states seen >= n_loop times in the buffer (ae.push)
     rng: np.ndarray  # (L,) uint64
 
 
@@ -163,7 +163,7 @@ def _runtime_lane(next_state, reward, flags, tabs, slips, prm, rt, ep, lane):
     shield_mask, ff_mask = borrow(rt.shield_mask[lane]), borrow(rt.ff_mask[lane])
     ff_stamp, widths_seen = borrow(rt.ff_stamp[lane]), borrow(rt.widths_seen[lane])
     own_rng, own_widths = rt.rng[lane : lane + 1].copy(), rt.widths[lane].copy()
-    rng, widths = borrow(own_rng), borrow(own_widths)
+    rng, widths = borrow(own_rng), borrow(own_widths)  # the write-back keeps the copies alive
     shield, ff, adaptive = rt.use_shield[lane], rt.use_ff[lane], rt.use_adaptive[lane]
     aware = shield and prm.shield_aware
     s, t_episode, e, t_robot = rt.pos[lane], rt.t_episode[lane], rt.episode[lane], rt.t_robot[lane]
@@ -379,7 +379,7 @@ def _pretrain_lane(next_state, reward, flags, shaping_before, shaping_after, prm
         pt.pos[lane].copy(), pt.t_episode[lane].copy(), pt.episode_of[lane].copy(),
         pt.rng[lane : lane + 1].copy(),
     )  # fmt: skip
-    inst = _Instances(
+    inst = _Instances(  # the write-back at the end keeps ``own`` alive
         borrow(own.pos), borrow(own.t_episode), borrow(own.episode_of), borrow(own.rng)
     )
     rng = inst.rng

@@ -4,8 +4,15 @@ Numba counts references to every array it passes around: an atomic update of the
 ``MemInfo`` each time a value flows into an inlined rule and out again. All lanes' rows are views
 of one parent array, so both threads update the *same* counter every step and the cache line
 bounces between the cores. :func:`borrow` returns a view with no ``MemInfo``: the counts become
-no-ops. It is safe while the caller keeps the parent alive, as the lane functions do for the whole
-call (their arguments hold it).
+no-ops.
+
+Nothing keeps a borrowed view's memory alive, so the rule is:
+
+- borrow only what an argument of the function holds (a row of ``rt.q``), or a named local copy
+  that is used again after the last use of the view (the lane functions write their copies back
+  at the end, which is what keeps them alive);
+- never borrow a temporary (``borrow(a.copy())`` reads freed memory);
+- never return, store or hand a borrowed view to Python.
 """
 
 from __future__ import annotations
