@@ -90,6 +90,10 @@ def test_smoke_sweep_records_parent_children_metrics_and_artifacts(tmp_path):
         assert any(f.startswith("runtime/") and f.endswith(".npz") for f in files)
         assert any(f.startswith("pretrain/") and f.endswith(".npz") for f in files)
     assert {"report/table2.csv", "report/summary.md"} <= artifact_paths(client, parent)
+    # the artifacts sit beside the database, not in the working directory's mlruns/
+    experiment = client.get_experiment(parents[0].info.experiment_id)
+    assert experiment.artifact_location == (tmp_path / "mlflow" / "artifacts").as_uri()
+    assert not (tmp_path / "mlruns").exists()
 
 
 def test_pretraining_is_cached_across_jobs_and_later_stages_read_the_store(tmp_path):

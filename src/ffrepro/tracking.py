@@ -46,14 +46,14 @@ def tracking_uri(root: str | Path) -> str:
 
 def setup(tracking: DictConfig) -> str:
     """Point MLflow at the store; return the experiment id (created on first use)."""
-    uri = tracking_uri(tracking.root)
-    mlflow.set_tracking_uri(uri)
+    own_store = not os.environ.get("MLFLOW_TRACKING_URI")  # (set_tracking_uri sets it)
+    mlflow.set_tracking_uri(tracking_uri(tracking.root))
     client = MlflowClient()
     found = client.get_experiment_by_name(tracking.experiment)
     if found is not None:
         return found.experiment_id
     location = None
-    if not os.environ.get("MLFLOW_TRACKING_URI"):
+    if own_store:
         location = (Path(tracking.root).expanduser().resolve() / "artifacts").as_uri()
     return client.create_experiment(tracking.experiment, artifact_location=location)
 
