@@ -121,6 +121,17 @@ def test_a_stage_without_its_inputs_fails_cleanly_and_its_run_is_failed(tmp_path
     assert [r.info.status for r in runs] == ["FAILED"]
 
 
+def test_a_job_that_stops_fails_its_sweep_and_latest_skips_that_sweep(tmp_path):
+    for bad in ("stage=metrics", "env.max_episode_steps=0"):  # missing inputs; invalid config
+        out = ffrepro("-m", *TINY, bad, cwd=tmp_path, check=False)
+        assert out.returncode in (1, 2) and "ffrepro: " in out.stderr
+    _, runs = runs_of(tmp_path)
+    parents = [r for r in runs if r.data.tags.get("kind") == "sweep"]
+    assert [r.info.status for r in parents] == ["FAILED", "FAILED"]
+    out = ffrepro("stage=report", cwd=tmp_path, check=False)
+    assert out.returncode == 1 and "no finished sweep" in out.stderr
+
+
 @pytest.mark.parametrize("launcher", ["joblib", "submitit_local"])
 def test_launchers_give_the_numbers_of_the_basic_launcher(tmp_path, launcher):
     sweep = [*TINY, "seed=0,1"]

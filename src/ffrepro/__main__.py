@@ -7,9 +7,22 @@ from pathlib import Path
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
+from hydra.types import RunMode
 from omegaconf import DictConfig
 
 from ffrepro.config import ConfigError, validate
+
+
+def _stop(cfg: DictConfig, code: int, message: str) -> None:
+    """Exit with a one-line message; in a multirun the sweep's parent run fails too (Hydra's
+    job-end callback does not see an exit)."""
+    print(f"ffrepro: {message}", file=sys.stderr)
+    hydra_cfg = HydraConfig.get()
+    if hydra_cfg.mode == RunMode.MULTIRUN:
+        from ffrepro.sweep import fail_sweep
+
+        fail_sweep(hydra_cfg.sweep.dir, cfg.tracking)
+    sys.exit(code)
 
 
 @hydra.main(config_path="conf", config_name="config", version_base="1.3")
@@ -17,8 +30,7 @@ def main(cfg: DictConfig) -> None:
     try:
         validate(cfg)
     except ConfigError as err:
-        print(f"ffrepro: invalid config: {err}", file=sys.stderr)
-        sys.exit(2)
+        _stop(cfg, 2, f"invalid config: {err}")
     if cfg.stage == "map":
         from ffrepro.stages import map as map_stage
 
@@ -30,8 +42,7 @@ def main(cfg: DictConfig) -> None:
     try:
         report_on_demand(cfg) if cfg.stage == "report" else run_job(cfg)
     except FileNotFoundError as err:  # a stage run alone without what it reads
-        print(f"ffrepro: {err}", file=sys.stderr)
-        sys.exit(1)
+        _stop(cfg, 1, str(err))
 
 
 if __name__ == "__main__":

@@ -11,12 +11,12 @@ import json
 import time
 from pathlib import Path
 
+import mlflow
 import numpy as np
 from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
-import mlflow
 from ffrepro import source_hash, tracking
 from ffrepro.job import Job
 from ffrepro.stages import figures as figures_stage

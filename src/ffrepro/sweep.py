@@ -36,7 +36,8 @@ def build_and_log(config: DictConfig, sweep_dir: Path, run_id: str) -> Path:
 
 
 def find_sweep(config: DictConfig) -> tuple[Path, str | None]:
-    """``report.sweep``: ``latest`` (the newest parent run), a parent run id or a sweep folder."""
+    """``report.sweep``: ``latest`` (the newest finished sweep), a parent run id or a sweep
+    folder."""
     wanted = str(config.report.sweep)
     client = MlflowClient()
     if Path(wanted).is_dir():
@@ -44,11 +45,11 @@ def find_sweep(config: DictConfig) -> tuple[Path, str | None]:
     if wanted == "latest":
         experiment = client.get_experiment_by_name(config.tracking.experiment)
         runs = [] if experiment is None else client.search_runs(
-            [experiment.experiment_id], "tags.kind = 'sweep'", order_by=["start_time DESC"],
-            max_results=1,
+            [experiment.experiment_id], "tags.kind = 'sweep' and attributes.status = 'FINISHED'",
+            order_by=["start_time DESC"], max_results=1,
         )  # fmt: skip
         if not runs:
-            raise FileNotFoundError("no sweep in MLflow yet: run a multirun (-m) first")
+            raise FileNotFoundError("no finished sweep in MLflow yet: run a multirun (-m) first")
         run = runs[0]
     else:
         try:
@@ -103,9 +104,13 @@ class SweepCallback(Callback):
 
     def on_job_end(self, config: DictConfig, job_return: JobReturn, **kwargs: Any) -> None:
         """A failed job fails the sweep's parent run at once (the sweep stops there)."""
-        if job_return.status != JobStatus.FAILED:
-            return
-        run_id = tracking.parent_run_id(config.hydra.sweep.dir)
-        if run_id is not None:
-            tracking.setup(config.tracking)
-            MlflowClient().set_terminated(run_id, "FAILED")
+        if job_return.status == JobStatus.FAILED:
+            fail_sweep(config.hydra.sweep.dir, config.tracking)
+
+
+def fail_sweep(sweep_dir: str | Path, tracking_cfg: DictConfig) -> None:
+    """End the sweep's parent run FAILED."""
+    run_id = tracking.parent_run_id(sweep_dir)
+    if run_id is not None:
+        tracking.setup(tracking_cfg)
+        MlflowClient().set_terminated(run_id, "FAILED")
