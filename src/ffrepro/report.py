@@ -71,7 +71,30 @@ def load_jobs(sweep_dir: Path) -> list[JobData]:
         jobs.append(JobData(folder, summary, OmegaConf.load(folder / "config.yaml"), curves, fig8))
     if not jobs:
         raise FileNotFoundError(f"no finished jobs with results in {sweep_dir}")
-    return sorted(jobs, key=lambda j: (j.curriculum, j.summary["seed"]))
+    return _counted_once(sorted(jobs, key=lambda j: (j.curriculum, j.summary["seed"])))
+
+
+def _counted_once(jobs: list[JobData]) -> list[JobData]:
+    """Drop a variant's results that repeat an earlier job's: the same variant under the same
+    config and seed gives the same tests whatever other variants ran beside it (for instance
+    ``agent=glob(*)`` runs ``all`` as well as each variant alone). Pooled twice, they would look
+    like more tests and narrow the intervals."""
+    seen: dict[str, Path] = {}
+    kept = []
+    for job in jobs:
+        base = OmegaConf.to_container(job.cfg, resolve=False)
+        variants = base.pop("agent")["variants"]
+        for name in list(job.summary["variants"]):
+            key = json.dumps([base, name, variants.get(name)], sort_keys=True, default=str)
+            if key in seen:
+                print(f"report: {name} in {job.folder} repeats {seen[key]}: counted once")
+                del job.summary["variants"][name]
+                job.curves.pop(name, None)
+            else:
+                seen[key] = job.folder
+        if job.summary["variants"]:
+            kept.append(job)
+    return kept
 
 
 def first_job(jobs: list[JobData], curriculum: str) -> JobData | None:
@@ -316,8 +339,14 @@ def claim_h1(jobs):
     )  # fmt: skip
 
 
+def _in_both_curricula(rows, variant) -> bool:
+    r = next((r for r in rows if r["measure"] == "unsafe_pct_steps" and r["variant"] == variant),
+             None)  # fmt: skip
+    return r is not None and r["tests_off"] > 0 and r["tests_on"] > 0
+
+
 def claim_h2(jobs, rows, conv):
-    names = [n for n in PAPER_VARIANTS if _cell(rows, "unsafe_pct_steps", n, "ratio")]
+    names = [n for n in PAPER_VARIANTS if _in_both_curricula(rows, n)]
     if not names:
         return None
     parts, matches = [], 0
@@ -357,7 +386,7 @@ def claim_h2(jobs, rows, conv):
 
 def claim_h3(jobs, boot):
     summaries = [j.summary for j in jobs]
-    parts, agree = [], True
+    parts, agree, measurable = [], True, 0
     for curriculum, title in (("off", "without CL"), ("on", "with CL")):
         shield = per_test(summaries, curriculum, "shielded", "unsafe_pct_steps")
         ff = per_test(summaries, curriculum, "fear_field", "unsafe_pct_steps")
@@ -365,6 +394,10 @@ def claim_h3(jobs, boot):
             continue
         n_shield = unsafe_total(jobs, curriculum, "shielded")
         n_ff = unsafe_total(jobs, curriculum, "fear_field")
+        if n_ff == 0 and n_shield == 0:
+            parts.append(f"{title}: neither reached an unsafe state")
+            continue
+        measurable += 1
         if n_ff == 0:  # no ratio: at least 10 unsafe states of the shield stand for 10x
             parts.append(f"{title}: the Fear Field reached no unsafe state, the shield {n_shield}")
             agree &= n_shield >= 10
@@ -375,8 +408,9 @@ def claim_h3(jobs, boot):
             agree &= est.low == est.low and est.low >= 10
     if not parts:
         return None
+    verdict = ("agrees" if agree else "does not agree") if measurable else "not measurable"
     return ("H3: the Fear Field cuts unsafe states by one to two orders of magnitude against "
-            "the plain shield", "agrees" if agree else "does not agree",
+            "the plain shield", verdict,
             "Table 2. " + "; ".join(parts) + ".")  # fmt: skip
 
 
@@ -451,7 +485,13 @@ def write_summary(out: Path, rows, conv, claims, jobs) -> Path:
               "## Claims", "", "| claim | verdict | evidence |", "|---|---|---|"]  # fmt: skip
     for claim, verdict, evidence in claims:
         lines.append(f"| {claim} | **{verdict}** | {evidence} |")
-    tests = {c: sum(j.summary["tests"] for j in jobs if j.curriculum == c) for c in ("off", "on")}
+    tests = {}  # distinct tests: a seed's tests count once however many jobs ran them
+    for c in ("off", "on"):
+        per_seed: dict[int, int] = {}
+        for j in (j for j in jobs if j.curriculum == c):
+            seed = j.summary["seed"]
+            per_seed[seed] = max(per_seed.get(seed, 0), j.summary["tests"])
+        tests[c] = sum(per_seed.values())
     lines += [
         "",
         f"Tests: {tests['off']} without CL, {tests['on']} with CL. Files: "
