@@ -103,3 +103,14 @@ def test_a_variant_with_fear_field_but_no_shield_is_rejected(tmp_path):
                   cwd=tmp_path)
     assert out.returncode == 2
     assert "agent.variants.q: fear_field needs shield" in out.stderr
+
+
+def test_the_installed_ffrepro_command_finds_the_configs(tmp_path):
+    """The console script calls ``main`` from outside ``python -m`` (Hydra then looks for the
+    configs differently)."""
+    script = "import sys; from ffrepro.__main__ import main; sys.argv[1:] = ['--cfg', 'job'];main()"
+    out = subprocess.run(
+        [sys.executable, "-c", script], cwd=tmp_path, capture_output=True, text=True, timeout=120
+    )
+    assert out.returncode == 0, out.stderr
+    assert "tests: 50" in out.stdout

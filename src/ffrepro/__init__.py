@@ -10,6 +10,9 @@ __version__ = "0.1.0"
 
 ENV_ID = "ffrepro/TimeVariantFrozenLake-v0"
 
+#: The Hydra configs (the repository's conf/, shipped inside the package as a link).
+CONF_DIR = str(Path(__file__).resolve().parent / "conf")
+
 
 MODEL_CODE = ("envs", "agents", "kernels", "world.py")  # what results depend on
 

@@ -10,6 +10,7 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
+from ffrepro import CONF_DIR
 from ffrepro.config import ConfigError, validate
 
 
@@ -25,7 +26,7 @@ def _stop(cfg: DictConfig, code: int, message: str) -> None:
     sys.exit(code)
 
 
-@hydra.main(config_path="conf", config_name="config", version_base="1.3")
+@hydra.main(config_path=CONF_DIR, config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> None:
     try:
         validate(cfg)

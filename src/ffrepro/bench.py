@@ -37,8 +37,6 @@ from ffrepro.kernels.rng import child, seed_lanes
 from ffrepro.reference import pretrain_lane, run_robot
 from ffrepro.world import build_world
 
-CONF = str(__import__("pathlib").Path(__file__).parent / "conf")
-
 
 def _timed(fn, *args) -> float:
     start = time.perf_counter()
@@ -145,7 +143,7 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     if args.repeat < 1:
         parser.error("--repeat must be at least 1")
-    with initialize_config_dir(config_dir=CONF, version_base="1.3"):
+    with initialize_config_dir(config_dir=ffrepro.CONF_DIR, version_base="1.3"):
         cfg = compose("config")
     world = build_world(load_map(cfg.env.map))
     results: dict[str, float] = {}
