@@ -119,6 +119,10 @@ def test_a_stage_without_its_inputs_fails_cleanly_and_its_run_is_failed(tmp_path
     assert "Traceback" not in out.stderr
     _, runs = runs_of(tmp_path)
     assert [r.info.status for r in runs] == ["FAILED"]
+    # figures need the runtime results too, and say so before pretraining anything
+    out = ffrepro(*TINY, "stage=figures", cwd=tmp_path, check=False)
+    assert out.returncode == 1 and "run stage=runtime (or all) first" in out.stderr
+    assert not list((tmp_path / ".ffrepro").rglob("*.npz"))
 
 
 def test_a_job_that_stops_fails_its_sweep_and_latest_skips_that_sweep(tmp_path):

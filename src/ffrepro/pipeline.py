@@ -61,6 +61,8 @@ def run_job(cfg: DictConfig) -> dict:
             "stages": list(stages),
         }
         pretrained = result = metrics = None
+        if "runtime" not in stages and {"metrics", "figures"} & set(stages):
+            result = runtime_stage.load(job)  # first: a missing input stops before any compute
         if {"pretrain", "runtime", "figures"} & set(stages):
             pretrained, cached = pretrain_stage.run(job)
             summary["pretrain"] = {
@@ -82,8 +84,6 @@ def run_job(cfg: DictConfig) -> dict:
             )
         if "runtime" in stages:
             result = runtime_stage.run(job, pretrained)
-        elif {"metrics", "figures"} & set(stages):
-            result = runtime_stage.load(job)
         if result is not None:
             summary["runtime"] = {
                 "retraining_rounds": result.retraining_rounds,
