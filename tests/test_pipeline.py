@@ -101,6 +101,8 @@ def test_pretraining_is_cached_across_jobs_and_later_stages_read_the_store(tmp_p
     ffrepro(*TINY[:-2], "agent=q", "tests=1", cwd=tmp_path)
     first, second = summaries(tmp_path)
     assert first["pretrain"]["cached"] is False and second["pretrain"]["cached"] is True
+    printed = sorted(tmp_path.glob("outputs/**/summary.txt"))
+    assert len(printed) == 2 and "pretraining: greedy success" in printed[0].read_text()
     assert first["pretrain"]["greedy_success"] == second["pretrain"]["greedy_success"]
     # a stage alone reads what the earlier ones stored
     again = ffrepro(*TINY, "stage=metrics", cwd=tmp_path)

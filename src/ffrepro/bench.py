@@ -130,15 +130,23 @@ def bench_agents(
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        description=__doc__.splitlines()[0], formatter_class=argparse.ArgumentDefaultsHelpFormatter
+    )
     parser.add_argument("--tests", type=int, default=50, help="lanes per variant (tests)")
-    parser.add_argument("--episodes", type=int, default=700, help="runtime episodes")
-    parser.add_argument("--reference-episodes", type=int, default=40)
+    parser.add_argument(
+        "--episodes", type=int, default=700, help="runtime episodes (the paper's 7 slip periods)"
+    )
+    parser.add_argument(
+        "--reference-episodes", type=int, default=40, help="episodes of the plain-Python runs"
+    )
     parser.add_argument("--repeat", type=int, default=3, help="runs of each compiled loop")
     parser.add_argument("--lanes", type=int, default=200, help="lanes of the core benchmark")
     parser.add_argument("--steps", type=int, default=200_000, help="steps per lane (core)")
-    parser.add_argument("--gym-steps", type=int, default=50_000)
-    parser.add_argument("--retrain-lanes", type=int, default=200)
+    parser.add_argument("--gym-steps", type=int, default=50_000, help="steps of Gymnasium's loop")
+    parser.add_argument(
+        "--retrain-lanes", type=int, default=200, help="models in the retraining round"
+    )
     parser.add_argument("--skip", nargs="*", default=[], choices=["env", "agents", "retraining"])
     args = parser.parse_args(argv)
     if args.repeat < 1:

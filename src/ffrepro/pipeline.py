@@ -168,4 +168,6 @@ def print_summary(summary: dict, out_dir: Path) -> None:
             )
     lines.append(f"  wall time {summary['wall_seconds']:.1f} s; MLflow run {summary['run_id']}")
     lines.append(f"  files: {out_dir}")
-    print("\n".join(lines), flush=True)
+    text = "\n".join(lines)
+    (out_dir / "summary.txt").write_text(text + "\n")  # (with launchers, stdout is elsewhere)
+    print(text, flush=True)
