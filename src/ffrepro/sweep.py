@@ -65,12 +65,12 @@ def report_on_demand(config: DictConfig) -> Path:
     """``stage=report``: build (again) the report of a finished sweep."""
     tracking.setup(config.tracking)
     sweep_dir, run_id = find_sweep(config)
-    replaced = (report_dir(config, sweep_dir) / "summary.md").exists()
+    out = report_dir(config, sweep_dir)
+    replaced = (out / "summary.md").exists()
     if run_id is None:
-        out = report_dir(config, sweep_dir)
         report.build(sweep_dir, out, config.metrics, config.report)
     else:
-        out = build_and_log(config, sweep_dir, run_id)
+        build_and_log(config, sweep_dir, run_id)
     print(f"report of {sweep_dir} in {out}{' (replaced the one there)' if replaced else ''}")
     return out
 
