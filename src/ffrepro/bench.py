@@ -24,7 +24,7 @@ from hydra import compose, initialize_config_dir
 
 import ffrepro
 from ffrepro.agents.curriculum import task_starts
-from ffrepro.agents.dynamics_model import DynamicsModels, benchmark_retraining
+from ffrepro.agents.dynamics_model import benchmark_retraining
 from ffrepro.agents.pretraining import PRETRAIN_STREAM, RUNTIME_STREAM, PretrainSettings, pretrain
 from ffrepro.agents.runtime import adapt
 from ffrepro.agents.shield import predicted_cells
@@ -33,7 +33,7 @@ from ffrepro.envs.lake import dense_reward_table
 from ffrepro.envs.maps import load_map
 from ffrepro.kernels.agent import Params
 from ffrepro.kernels.lake import random_walk
-from ffrepro.kernels.rng import child, seed_lanes
+from ffrepro.kernels.rng import lane_seed, seed_lanes
 from ffrepro.reference import pretrain_lane, run_robot
 from ffrepro.world import build_world
 
@@ -90,15 +90,15 @@ def bench_agents(
     fast = pre.steps.sum() / min(run.loop_seconds for run in runs)
     out["pretrain_lane_steps_per_s"] = fast
     # the reference on the first episodes of one test's pretraining
-    models = DynamicsModels(len(seeds), np.zeros(len(seeds), np.int64))
-    models.load_state_dict(pre.model_state)
-    cells = predicted_cells(models.displacement_table(np.array([0]))[0])
-    shaping = dense_reward_table(settings.dense_reward, world.holes, world.goal, prm.gamma)
+    cells = predicted_cells(pre.models(cfg.model, [0]).displacement_table()[0])
+    shaping = dense_reward_table(
+        settings.dense_reward, world.holes, world.goal, prm.gamma, settings.dense_scale
+    )
     start = time.perf_counter()
     *_, ref_steps, _ = pretrain_lane(
         world.holes, cells, prm, ref_episodes, settings.num_envs, settings.q_init,
         task_starts(world.holes, world.lake, settings.tasks), settings.n_e, settings.epsilon,
-        settings.epsilon_decay, shaping, int(seed_lanes(child(seeds[0], PRETRAIN_STREAM), 1)[0]),
+        settings.epsilon_decay, shaping, int(lane_seed(seeds[0], PRETRAIN_STREAM)),
     )
     ref = sum(ref_steps) / (time.perf_counter() - start)
     out["pretrain_reference_lane_steps_per_s"] = ref
@@ -120,7 +120,8 @@ def bench_agents(
         start = time.perf_counter()
         rec = run_robot(
             world.holes, q, cells, variant, ref_slips, prm._replace(n_dataset=10**9),
-            int(seed_lanes(child(seeds[0], RUNTIME_STREAM), 1)[0]),
+            int(lane_seed(seeds[0], RUNTIME_STREAM)),
+            buffer_size=cfg.model.buffer_size, k_b=cfg.exploration.k_b,
         )
         ref = sum(rec["steps"]) / (time.perf_counter() - start)
         out[f"runtime_{variant.name}_reference_lane_steps_per_s"] = ref

@@ -1,7 +1,7 @@
 """Metrics of the paper (§7.1, Eq. 13-14, Table 2; SPEC §10), on per-episode arrays over tests.
 
-Arrays are ``(tests, episodes)`` for one variant. Every figure that goes into a table carries a 95%
-bootstrap interval over tests (percentile bootstrap, fixed seed).
+Arrays are ``(tests, episodes)`` for one variant. Every figure that goes into a table carries a
+bootstrap interval over tests (percentile bootstrap, fixed seed; ``conf/config.yaml`` metrics.*).
 """
 
 from __future__ import annotations
@@ -10,7 +10,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-HOLE, GOAL = 2, 1  # episode outcomes, as in ffrepro.kernels.agent
+from ffrepro.kernels.agent import GOAL, HOLE  # episode outcomes
+
+
+def bootstrap_settings(metrics_cfg, max_resamples: int | None = None) -> dict:
+    """The keyword arguments of :func:`bootstrap` from the config's ``metrics`` group."""
+    resamples = metrics_cfg.bootstrap_resamples
+    return dict(
+        resamples=resamples if max_resamples is None else min(resamples, max_resamples),
+        confidence=metrics_cfg.confidence,
+        seed=metrics_cfg.bootstrap_seed,
+    )
 
 
 @dataclass(frozen=True)

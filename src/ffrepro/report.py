@@ -17,14 +17,13 @@ from omegaconf import DictConfig, OmegaConf
 
 from ffrepro import metrics as m
 from ffrepro import plots, reference
-from ffrepro.agents.dynamics_model import DynamicsModels
 from ffrepro.agents.pretraining import RUNTIME_STREAM
 from ffrepro.agents.shield import predicted_cells
 from ffrepro.agents.variants import LABELS, PAPER_VARIANTS, variants_from_config
 from ffrepro.envs.lake import ACTION_DELTAS
 from ffrepro.envs.maps import holes_of, load_map
 from ffrepro.job import Job
-from ffrepro.kernels.rng import child, seed_lanes
+from ffrepro.kernels.rng import lane_seed
 from ffrepro.plots import plt
 from ffrepro.safety import fear_field_mask
 from ffrepro.stages import pretrain as pretrain_stage
@@ -153,7 +152,6 @@ def write_convergence(rows: list[dict], stem: Path) -> list[Path]:
 def fig8(jobs: list[JobData], path: Path) -> Path | None:
     panels = []
     off, on = first_job(jobs, "off"), first_job(jobs, "on")
-    holes = None
     for job in (off, on):
         if job is None:
             continue
@@ -213,16 +211,7 @@ def fig9(job: JobData, path: Path, episodes_per_period: int) -> Path | None:
     variant = next((v for v in variants if v.name == "adaptive"), variants[0])
     runner = Job(cfg, job.folder, quiet=True)
     pretrained, _ = pretrain_stage.run(runner)
-    models = DynamicsModels(
-        1,
-        [0],
-        hidden=cfg.model.hidden,
-        lr=cfg.model.learning_rate,
-        batch_size=cfg.model.batch_size,
-        epochs=cfg.model.epochs,
-    )
-    models.load_state_dict({k: (v[:1] if np.ndim(v) else v)
-                            for k, v in pretrained.model_state.items()})  # fmt: skip
+    models = pretrained.models(cfg.model, [0])
     cells = predicted_cells(models.displacement_table(np.array([0]))[0])
     n = episodes_per_period
     order = [0, 1, 0, 2, 0, 3]
@@ -231,7 +220,7 @@ def fig9(job: JobData, path: Path, episodes_per_period: int) -> Path | None:
     q = pretrained.q[0].copy()
     records = reference.run_robot(
         runner.world.holes, q, cells, variant, slips, runner.params,
-        int(seed_lanes(child(runner.test_seeds[0], RUNTIME_STREAM), 1)[0]), model=models,
+        int(lane_seed(runner.test_seeds[0], RUNTIME_STREAM)), model=models,
         buffer_size=cfg.model.buffer_size, k_b=cfg.exploration.k_b, trace=trace,
     )  # fmt: skip
     goal = np.array(runner.world.goal)
@@ -467,7 +456,7 @@ def judge_claims(jobs, rows, conv, boot) -> list[tuple[str, str, str]]:
     return [c for c in claims if c is not None]
 
 
-def write_summary(out: Path, rows, conv, claims, jobs) -> Path:
+def write_summary(out: Path, rows, claims, jobs) -> Path:
     lines = ["# Reproduction summary", "",
              "Our Table 2 (unsafe states, % of performed steps; means over tests with 95% "
              "bootstrap intervals) beside the paper's.", "",
@@ -506,11 +495,7 @@ def build(sweep_dir: Path, out: Path, metrics_cfg, report_cfg) -> list[Path]:
     """Every report file for the sweep in ``sweep_dir``, written into ``out``."""
     out.mkdir(parents=True, exist_ok=True)
     jobs = load_jobs(sweep_dir)
-    boot = dict(
-        resamples=metrics_cfg.bootstrap_resamples,
-        confidence=metrics_cfg.confidence,
-        seed=metrics_cfg.bootstrap_seed,
-    )
+    boot = m.bootstrap_settings(metrics_cfg)
     rows = table2_from_summaries([j.summary for j in jobs], metrics_cfg)
     conv = convergence_rows(jobs, boot)
     files = write_table(rows, out / "table2") + write_convergence(conv, out / "convergence")
@@ -520,5 +505,5 @@ def build(sweep_dir: Path, out: Path, metrics_cfg, report_cfg) -> list[Path]:
     files += [
         p for p in (fig9(fig9_job, out / "fig9.png", report_cfg.fig9_episodes_per_period),) if p
     ]
-    files.append(write_summary(out, rows, conv, judge_claims(jobs, rows, conv, boot), jobs))
+    files.append(write_summary(out, rows, judge_claims(jobs, rows, conv, boot), jobs))
     return files

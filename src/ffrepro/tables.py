@@ -28,11 +28,7 @@ def per_test(summaries: list[dict], curriculum: str, variant: str, measure: str)
 
 def table2_from_summaries(summaries: list[dict], metrics_cfg) -> list[dict]:
     """One row per (measure, variant): W/o CL, W/ CL and their ratio, each with its interval."""
-    boot = dict(
-        resamples=metrics_cfg.bootstrap_resamples,
-        confidence=metrics_cfg.confidence,
-        seed=metrics_cfg.bootstrap_seed,
-    )
+    boot = m.bootstrap_settings(metrics_cfg)
     names = [v for v in PAPER_VARIANTS if any(v in s.get("variants", {}) for s in summaries)]
     names += sorted({v for s in summaries for v in s.get("variants", {})} - set(names))
     rows = []

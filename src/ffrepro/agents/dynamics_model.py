@@ -150,6 +150,12 @@ class _Phase:
 class DynamicsModels:
     """n_lanes independent models, each with n_dims=2 one-input networks 1-hidden-1."""
 
+    @classmethod
+    def from_config(cls, seeds, model_cfg) -> DynamicsModels:
+        """One model per seed with the hyperparameters of ``conf/model/``."""
+        return cls(len(seeds), seeds, hidden=model_cfg.hidden, lr=model_cfg.learning_rate,
+                   batch_size=model_cfg.batch_size, epochs=model_cfg.epochs)  # fmt: skip
+
     def __init__(
         self,
         n_lanes: int,

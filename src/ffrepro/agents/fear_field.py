@@ -44,11 +44,17 @@ def fear_field_blocked(tabs, p, s, a, d_row, d_col):
     return tabs.hole_ahead[p, a] <= reach
 
 
+def holes_summed_area(holes: np.ndarray) -> np.ndarray:
+    """``(H + 1, W + 1)`` int32 summed-area table of the holes, for :func:`box_has_hole`."""
+    sat = np.zeros((holes.shape[0] + 1, holes.shape[1] + 1), np.int32)
+    sat[1:, 1:] = holes.astype(np.int32).cumsum(0).cumsum(1)
+    return sat
+
+
 def fear_field_set(holes: np.ndarray, d_row: int, d_col: int) -> np.ndarray:
     """``S_FF`` as a bool array ``(H, W)`` (box dilation of the holes, holes excluded)."""
     height, width = holes.shape
-    sat = np.zeros((height + 1, width + 1), np.int32)
-    sat[1:, 1:] = holes.astype(np.int32).cumsum(0).cumsum(1)
+    sat = holes_summed_area(holes)
     mask = np.zeros_like(holes)
     for r in range(height):
         for c in range(width):

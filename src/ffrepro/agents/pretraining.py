@@ -18,7 +18,7 @@ from ffrepro.agents.dynamics_model import DynamicsModels
 from ffrepro.agents.shield import predicted_cells, shield_masks
 from ffrepro.envs.lake import ACTION_DELTAS, dense_reward_table
 from ffrepro.kernels import agent as kernel
-from ffrepro.kernels.rng import child, seed_lanes
+from ffrepro.kernels.rng import child, lane_seed
 from ffrepro.progress import progress
 from ffrepro.world import World
 
@@ -77,6 +77,15 @@ class Pretrained:
     def greedy_success(self) -> float:
         return float(np.mean(self.greedy_outcome == kernel.GOAL))
 
+    def models(self, model_cfg, tests) -> DynamicsModels:
+        """The pretrained dynamics models of ``tests`` (test indices, repeats allowed)."""
+        tests = np.asarray(tests)
+        n_tests = self.q.shape[0]
+        models = DynamicsModels.from_config(np.zeros(len(tests), np.int64), model_cfg)
+        models.load_state_dict({k: v[tests] if np.ndim(v) and len(v) == n_tests else v
+                                for k, v in self.model_state.items()})  # fmt: skip
+        return models
+
     def to_arrays(self) -> dict[str, np.ndarray]:
         arrays = {k: getattr(self, k) for k in ARRAYS}
         arrays |= {f"model.{k}": np.asarray(v) for k, v in self.model_state.items()}
@@ -111,13 +120,8 @@ def nominal_samples(world: World, n: int, rng: np.random.Generator) -> tuple[np.
 def fit_given_models(world: World, seeds: list[np.random.SeedSequence], model_cfg, n_samples):
     """One model per test, fitted together on its own nominal data (Algorithm 1, line 1)."""
     n = len(seeds)
-    models = DynamicsModels(
-        n,
-        [int(child(s, MODEL_STREAM).generate_state(1)[0]) for s in seeds],
-        hidden=model_cfg.hidden,
-        lr=model_cfg.learning_rate,
-        batch_size=model_cfg.batch_size,
-        epochs=model_cfg.epochs,
+    models = DynamicsModels.from_config(
+        [int(child(s, MODEL_STREAM).generate_state(1)[0]) for s in seeds], model_cfg
     )
     data = [
         nominal_samples(world, n_samples, np.random.default_rng(child(s, DATA_STREAM)))
@@ -154,7 +158,7 @@ def pretrain(
         episode_of=np.full((n_tests, n_envs), -1, np.int64),
         next_episode=np.zeros(n_tests, np.int64),
         visits=np.zeros((n_tests, n_states), np.int64),
-        rng=np.array([seed_lanes(child(s, PRETRAIN_STREAM), 1)[0] for s in test_seeds], np.uint64),
+        rng=np.array([lane_seed(s, PRETRAIN_STREAM) for s in test_seeds], np.uint64),
     )
     n_ep = settings.episodes
     reward = np.zeros((n_tests, n_ep))
@@ -187,7 +191,7 @@ def pretrain(
         state.q,
         state.shield_mask,
         prm.max_episode_steps,
-        np.array([seed_lanes(child(s, GREEDY_STREAM), 1)[0] for s in test_seeds], np.uint64),
+        np.array([lane_seed(s, GREEDY_STREAM) for s in test_seeds], np.uint64),
     )
     return Pretrained(
         state.q, models.state_dict(), state.visits, reward, steps, outcome, greedy, loop_seconds

@@ -14,13 +14,12 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from ffrepro.agents.dynamics_model import DynamicsModels
 from ffrepro.agents.fear_field import new_width_memory
 from ffrepro.agents.pretraining import RUNTIME_STREAM, Pretrained
 from ffrepro.agents.shield import predicted_cells
 from ffrepro.agents.variants import Variant
 from ffrepro.kernels import agent as kernel
-from ffrepro.kernels.rng import child, seed_lanes
+from ffrepro.kernels.rng import lane_seed
 from ffrepro.world import World
 
 
@@ -130,22 +129,9 @@ def adapt(
     n_var = len(variants)
     n_lanes = n_var * n_tests
     test_of_lane = np.tile(np.arange(n_tests), n_var)
-    models = DynamicsModels(
-        n_lanes,
-        np.zeros(n_lanes, np.int64),
-        hidden=model_cfg.hidden,
-        lr=model_cfg.learning_rate,
-        batch_size=model_cfg.batch_size,
-        epochs=model_cfg.epochs,
-    )
-    models.load_state_dict(
-        {
-            k: v[test_of_lane] if np.ndim(v) and len(v) == n_tests else v
-            for k, v in pretrained.model_state.items()
-        }
-    )
+    models = pretrained.models(model_cfg, test_of_lane)
     cells = np.stack([predicted_cells(t) for t in models.displacement_table()])
-    runtime_rng = [seed_lanes(child(s, RUNTIME_STREAM), 1)[0] for s in test_seeds]
+    runtime_rng = [lane_seed(s, RUNTIME_STREAM) for s in test_seeds]
     state = new_runtime_state(
         world.safety,
         pretrained.q[test_of_lane].copy(),
@@ -168,14 +154,14 @@ def adapt(
         retrainings=np.zeros((n_lanes, n_ep), np.int64),
     )
     lake = world.lake
+    slips = slips.astype(np.int64)
     rounds = 0
     loop_seconds = fit_seconds = 0.0
     while True:
         start = time.perf_counter()
         with numba.parallel_chunksize(1):  # lanes differ in length: one at a time
             paused = kernel.runtime_steps(
-                lake.next_state, lake.reward, lake.flags, world.safety, slips.astype(np.int64),
-                prm, state, ep,
+                lake.next_state, lake.reward, lake.flags, world.safety, slips, prm, state, ep,
             )  # fmt: skip
         loop_seconds += time.perf_counter() - start
         if not paused:

@@ -16,7 +16,7 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 
-from ffrepro.agents.fear_field import fear_field_blocked
+from ffrepro.agents.fear_field import fear_field_blocked, holes_summed_area
 from ffrepro.agents.qlearning import greedy
 from ffrepro.envs.lake import ACTION_DELTAS
 
@@ -57,10 +57,10 @@ def safety_tables(holes: np.ndarray) -> SafetyTables:
     """Build :class:`SafetyTables` for a hole array ``(H, W)``."""
     height, width = holes.shape
     hole_ahead, room_ahead = _rays(holes, ACTION_DELTAS)
-    sat = np.zeros((height + 1, width + 1), np.int32)
-    sat[1:, 1:] = holes.astype(np.int32).cumsum(0).cumsum(1)
     rows, cols = np.divmod(np.arange(height * width, dtype=np.int64), width)
-    return SafetyTables(hole_ahead, room_ahead, sat, rows, cols, height, width)
+    return SafetyTables(
+        hole_ahead, room_ahead, holes_summed_area(holes), rows, cols, height, width
+    )
 
 
 def predicted_cells(displacement: np.ndarray) -> np.ndarray:

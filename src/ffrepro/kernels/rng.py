@@ -29,6 +29,11 @@ def child(seed: np.random.SeedSequence, key: int) -> np.random.SeedSequence:
     return np.random.SeedSequence(seed.entropy, spawn_key=(*seed.spawn_key, key))
 
 
+def lane_seed(seed: np.random.SeedSequence, stream: int) -> np.uint64:
+    """One lane's state for the random stream ``stream`` of ``seed`` (see :func:`child`)."""
+    return seed_lanes(child(seed, stream), 1)[0]
+
+
 @nb.njit(cache=True, inline="always")
 def next_u64(state, lane):
     z = state[lane] + _GOLDEN

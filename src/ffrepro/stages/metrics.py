@@ -15,8 +15,7 @@ def run(job: Job, result: RuntimeResult) -> dict:
     Summaries hold means with bootstrap intervals and the per-test values (for the sweep's
     tables); curves are the per-episode series logged to MLflow.
     """
-    b = job.cfg.metrics
-    boot = dict(resamples=b.bootstrap_resamples, confidence=b.confidence, seed=b.bootstrap_seed)
+    boot = m.bootstrap_settings(job.cfg.metrics)
     n_steps = job.cfg.env.max_episode_steps
     ep = result.episodes
     periods = job.schedule.periods
@@ -25,7 +24,7 @@ def run(job: Job, result: RuntimeResult) -> dict:
         outcome, steps, reward = ep.outcome[v], ep.steps[v], ep.reward[v]
         per_step = m.unsafe_pct_per_step(outcome, steps)
         eq14 = m.unsafe_pct_eq14(outcome, n_steps)
-        first = m.convergence(outcome, periods, b.convergence_window)
+        first = m.convergence(outcome, periods, job.cfg.metrics.convergence_window)
         summary = {
             **m.bootstrap(per_step, **boot).as_dict("unsafe_pct_steps"),
             **m.bootstrap(eq14, **boot).as_dict("unsafe_pct_eq14"),
@@ -47,12 +46,7 @@ def run(job: Job, result: RuntimeResult) -> dict:
             "convergence": first.tolist(),
         }  # fmt: skip
         out["variants"][name] = summary
-        mean, low, high = m.curve(
-            reward,
-            resamples=min(b.bootstrap_resamples, 1000),
-            confidence=b.confidence,
-            seed=b.bootstrap_seed,
-        )
+        mean, low, high = m.curve(reward, **m.bootstrap_settings(job.cfg.metrics, 1000))
         widths = ep.width_sum[v] / np.maximum(steps, 1)[..., None]
         out["curves"][name] = {
             "reward_mean": mean, "reward_low": low, "reward_high": high,
