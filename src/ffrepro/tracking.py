@@ -36,9 +36,13 @@ PACKAGES = (
 )
 
 
+# The user's own store, read once: mlflow.set_tracking_uri() exports MLFLOW_TRACKING_URI itself.
+USER_URI = os.environ.get("MLFLOW_TRACKING_URI")
+
+
 def tracking_uri(root: str | Path) -> str:
-    if os.environ.get("MLFLOW_TRACKING_URI"):
-        return os.environ["MLFLOW_TRACKING_URI"]
+    if USER_URI:
+        return USER_URI
     root = Path(root).expanduser().resolve()
     root.mkdir(parents=True, exist_ok=True)
     return f"sqlite:///{root / 'mlflow.db'}"
@@ -46,14 +50,13 @@ def tracking_uri(root: str | Path) -> str:
 
 def setup(tracking: DictConfig) -> str:
     """Point MLflow at the store; return the experiment id (created on first use)."""
-    own_store = not os.environ.get("MLFLOW_TRACKING_URI")  # (set_tracking_uri sets it)
     mlflow.set_tracking_uri(tracking_uri(tracking.root))
     client = MlflowClient()
     found = client.get_experiment_by_name(tracking.experiment)
     if found is not None:
         return found.experiment_id
     location = None
-    if own_store:
+    if not USER_URI:
         location = (Path(tracking.root).expanduser().resolve() / "artifacts").as_uri()
     return client.create_experiment(tracking.experiment, artifact_location=location)
 
