@@ -76,6 +76,9 @@ def test_smoke_sweep_records_parent_children_metrics_and_artifacts(tmp_path):
                 assert math.isfinite(child.data.metrics[f"{variant}/{name}"])
             history = client.get_metric_history(child.info.run_id, f"{variant}/reward_mean")
             assert sorted(h.step for h in history) == list(range(episodes))
+            blocks = client.get_metric_history(child.info.run_id, f"{variant}/shield_blocks")
+            assert sorted(h.step for h in blocks) == list(range(episodes))  # the series alone
+            assert f"{variant}/shield_blocks_total" in child.data.metrics
             assert all(math.isfinite(h.value) for h in history)
         files = artifact_paths(client, child.info.run_id)
         for name in (

@@ -109,12 +109,17 @@ def run_job(cfg: DictConfig) -> dict:
     return summary
 
 
+SERIES = ("reward_mean", "reward_eq13", "unsafe_count", "shield_blocks", "ff_blocks")
+
+
 def log_metrics(run_id: str, metrics: dict) -> None:
+    """Per variant: the summaries, and the per-episode series (``step`` = episode). A summary
+    named like a series (the job's total blocks) is logged as ``<name>_total``."""
     scalars = {}
     for name, summary in metrics["variants"].items():
         for key, value in summary.items():
             if key != "per_test" and isinstance(value, int | float) and value == value:
-                scalars[f"{name}/{key}"] = float(value)
+                scalars[f"{name}/{key}{'_total' if key in SERIES else ''}"] = float(value)
     mlflow.log_metrics(scalars)
     tracking.log_series(
         run_id,
@@ -122,8 +127,7 @@ def log_metrics(run_id: str, metrics: dict) -> None:
             f"{name}/{metric}": values
             for name, curves in metrics["curves"].items()
             for metric, values in curves.items()
-            if metric
-            in ("reward_mean", "reward_eq13", "unsafe_count", "shield_blocks", "ff_blocks")
+            if metric in SERIES
         },
     )
 
