@@ -15,6 +15,7 @@ from collections import Counter, deque
 
 import numpy as np
 
+from ffrepro.agents.fear_field import MAX_WIDTH
 from ffrepro.agents.shield import predicted_cells
 from ffrepro.envs.lake import ACTION_DELTAS, slide
 
@@ -171,7 +172,9 @@ def run_robot(holes, q, cells, variant, slips, prm, rng_state, model=None, lane=
                 if ff:
                     for j in range(2):
                         e = errors[j]
-                        inst = math.ceil(prm.safety_factor * e) if e > prm.lambda_bar else 0
+                        inst = 0
+                        if e > prm.lambda_bar:  # Eq. 5, capped as the loops are
+                            inst = min(math.ceil(prm.safety_factor * e), MAX_WIDTH)
                         window[j].append(inst)
                         widths[j] = max(window[j])
                 if max(errors) > prm.lambda_bar and not armed:
@@ -179,13 +182,17 @@ def run_robot(holes, q, cells, variant, slips, prm, rng_state, model=None, lane=
                 if not (out.hit_wall or out.unsafe or out.goal):
                     samples.append((ACTION_DELTAS[a], (out.row - r, out.col - c)))
                     since += armed
-            ok2, ff2 = checker.check(out.row, out.col, cells, *widths, shield, ff)
-            ok1, ff1 = checker.check(r, c, cells, *widths, shield, ff)
-            mask2 = allowed(ok2, ff2) if shield and prm.shield_aware else range(4)
-            mask1 = allowed(ok1, ff1) if shield and prm.shield_aware else range(4)
-            boot = 0 if out.terminated else prm.gamma * max(q[s2, b] for b in mask2)
+            aware = shield and prm.shield_aware  # the masks of the shield-aware bootstrap
+            if out.terminated:
+                boot = 0
+            else:
+                mask2 = allowed(*checker.check(out.row, out.col, cells, *widths, shield, ff)) \
+                    if aware else range(4)
+                boot = prm.gamma * max(q[s2, b] for b in mask2)
             target = out.reward + boot
             if blocked_by:
+                mask1 = allowed(*checker.check(r, c, cells, *widths, shield, ff)) \
+                    if aware else range(4)
                 fb = prm.feedback_shield if blocked_by == 1 else prm.feedback_fear_field
                 fb_target = fb + prm.gamma * max(q[s, b] for b in mask1)
                 q[s, proposal] += prm.alpha * (fb_target - q[s, proposal])
