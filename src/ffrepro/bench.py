@@ -5,7 +5,9 @@ Measured on the shipped 100 x 100 lake with the paper's hyperparameters:
 - the simulation core alone (random actions), against Gymnasium's step loop;
 - pretraining (shielded Q-learning, curriculum) and runtime adaptation per variant: lane-steps/s
   of the compiled loops (model retraining excluded, it is timed on its own), and of the
-  plain-Python reference (:mod:`ffrepro.reference`) on the same work, in the same run;
+  plain-Python reference (:mod:`ffrepro.reference`) in the same run, on a short run of the same
+  loop (the first ``--reference-episodes`` pretraining episodes of one test; one robot for half as
+  many episodes at slip 0, then at slip 3, without retraining);
 - seconds per batched retraining round of 200 lanes (1000 samples, 100 epochs, batch 6).
 
 Compilation is not timed: every loop runs once on a small problem first. The compiled loops'

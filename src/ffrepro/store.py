@@ -1,10 +1,11 @@
 """Content-addressed results: the pretraining cache and what each stage leaves for the next.
 
-A result is stored under ``<root>/<kind>/<key>.npz``, ``key`` a hash of everything that determines
-it (config values, the map, the code version), so any later job, in any process or launcher, that
-would compute the same thing loads it instead. A per-key file lock makes concurrent jobs with the
-same key compute it once; writes go through a temporary file and a rename, so an interrupted job
-never leaves a half-written result behind.
+A result is stored under ``<root>/<kind>/<key>.npz`` (with a ``.json`` of what made it), ``key`` a
+hash of everything that determines it (config values, the map, the code version). Pretraining is
+the cache: any later job, in any process or launcher, that would pretrain the same thing loads it
+instead, and a per-key file lock makes concurrent jobs with the same key compute it once. Runtime
+results are stored for the later stages and recomputed by every runtime stage. The ``.npz`` goes
+through a temporary file and a rename, so an interrupted job never leaves a half-written result.
 """
 
 from __future__ import annotations

@@ -1,9 +1,10 @@
 """Curriculum learning for pretraining (paper §7, Eq. 12, Fig. 6; SPEC §8).
 
-Episode ``e`` (counted over all instances of a test) belongs to task ``i = min(e // n_e + 1, 200)``;
-its start is drawn uniformly among frozen, non-goal cells at Manhattan distance ``d = i`` from the
-goal from which the goal can be reached; when there is none at ``d``, the nearest distance that
-has one (the smaller on a tie); once ``d`` reaches the start's own distance, the start ``(0, 0)``.
+Episode ``e`` (counted over all instances of a test) belongs to task
+``i = min(e // n_e + 1, tasks)`` (``curriculum.tasks``, 200); its start is drawn uniformly among
+frozen, non-goal cells at Manhattan distance ``d = i`` from the goal from which the goal can be
+reached; when there is none at ``d``, the nearest distance that has one (the smaller on a tie);
+once ``d`` reaches the start's own distance, the start ``(0, 0)``.
 """
 
 from __future__ import annotations

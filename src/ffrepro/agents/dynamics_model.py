@@ -25,7 +25,7 @@ Design choices:
   second-moment stack, padded to a multiple of 32 columns, so no element falls in a scalar tail.
 * Warm start: ``fit`` continues from the current weights with a FRESH Adam state (zero moments,
   step 0), as if a new optimiser were built at every retraining.
-* float32 weights and arithmetic (~1.5x faster than float64 here; ample for a few cells).
+* float32 weights and arithmetic (a 200-lane round: ~2 s, float64 ~3.4 s; ample for a few cells).
 * ``fit`` runs with ``torch.set_num_threads(1)`` and ``torch.set_flush_denormal(True)``, restoring
   both: on these tiny kernels 2 threads made a step ~2x slower, and one thread makes results
   independent of the caller's thread count (tested 1 vs 2); denormals (decaying moments of

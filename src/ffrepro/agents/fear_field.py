@@ -64,7 +64,8 @@ def fear_field_set(holes: np.ndarray, d_row: int, d_col: int) -> np.ndarray:
 
 @nb.njit(cache=True, inline="always")
 def instantaneous_width(error, lambda_bar, safety_factor):
-    """Eq. 5 with the strict threshold: ``ceil(alpha * e)`` if ``e > lambda_bar``, else 0."""
+    """Eq. 5 with the strict threshold: ``ceil(alpha * e)`` if ``e > lambda_bar``, else 0 (at most
+    ``MAX_WIDTH``)."""
     if error > lambda_bar:
         return min(int(math.ceil(safety_factor * error)), MAX_WIDTH)
     return 0

@@ -123,7 +123,7 @@ def adapt(
 
     Every variant of a test uses the same random stream (common random numbers), so differences
     between variants come from the method, not from luck. ``on_round(episodes_done)`` is called
-    after every pass of the loop (progress reporting).
+    after every retraining round (progress reporting).
     """
     n_tests = pretrained.q.shape[0]
     n_var = len(variants)

@@ -3,7 +3,8 @@
 An action is *shield-unsafe* when its predicted path, every cell from ``s`` (excluded) to the
 predicted next state (included) along the action's direction, contains a hole. The safe policy
 executes the allowed action of highest Q (:func:`ffrepro.agents.qlearning.greedy`); the fallback
-chain and the feedback rewards (-10 shield, -2 Fear Field only, Table 3) are in :func:`choose`.
+chain is :func:`choose`, which also says who blocked the proposal; the loops then apply the
+feedback rewards of the blocked proposal (-10 shield, -2 Fear Field only, Table 3).
 
 Everything here reads the per-map :class:`SafetyTables`, so the compiled loops and the readable API
 (:mod:`ffrepro.safety`) use the same numbers.

@@ -2,7 +2,8 @@
 
 A *lane* is one Q-table with its robots: in pretraining one test with ``num_envs`` instances, in
 runtime one ``(test, variant)`` robot. Lanes never interact and each has its own RNG, so results do
-not depend on how lanes are grouped. Every rule called here lives in :mod:`ffrepro.agents`.
+not depend on how lanes are grouped. Every agent rule called here lives in :mod:`ffrepro.agents`;
+the lake's step and slip draw are in :mod:`ffrepro.kernels.lake`.
 
 The runtime loop pauses a lane when its dynamics model is due for retraining (SPEC §3) and returns;
 :mod:`ffrepro.agents.runtime` trains all paused lanes together and calls the loop again.
@@ -308,7 +309,7 @@ def _start_episode(inst, i, e, visits, task_offsets, task_cells, n_e, epsilon0, 
     inst.episode_of[i] = e
     inst.t_episode[i] = 0
     n_tasks = task_offsets.shape[0] - 2
-    if n_e > 0 and e < n_e * n_tasks:  # curriculum task i = min(e // n_e + 1, 200)
+    if n_e > 0 and e < n_e * n_tasks:  # curriculum task i = min(e // n_e + 1, tasks)
         task = min(e // n_e + 1, n_tasks)
         lo, hi = task_offsets[task], task_offsets[task + 1]
         start = task_cells[lo + integer(inst.rng, 0, hi - lo)]
