@@ -79,7 +79,7 @@ def test_retraining_falls_due_on_the_step_the_spec_says():
                                    n_dataset, 10)
         ep = _episodes(1, 3)
         paused = kernel.runtime_steps(world.lake.next_state, world.lake.reward, world.lake.flags,
-                                      world.safety, slips, prm, state, ep)
+                                      world.lake.cells_moved, world.safety, slips, prm, state, ep)
         assert paused == 1 and state.due[0]
         assert (state.t_robot[0], state.episode[0]) == (t_robot, episode)
         assert state.sample_fill[0] == n_dataset
@@ -109,7 +109,8 @@ def test_with_a_correct_model_a_shielded_robot_never_enters_a_hole(map_seed, sli
     n_ep = 30
     ep = _episodes(1, n_ep)
     kernel.runtime_steps(world.lake.next_state, world.lake.reward, world.lake.flags,
-                         world.safety, np.full(n_ep, slip, np.int64), prm, state, ep)
+                         world.lake.cells_moved, world.safety, np.full(n_ep, slip, np.int64), prm,
+                         state, ep)
     fell = ep.outcome[0] == kernel.HOLE
     assert np.all(ep.infeasible[0][fell] > 0)
     assert ep.steps[0].sum() > 0

@@ -161,7 +161,8 @@ def adapt(
         start = time.perf_counter()
         with numba.parallel_chunksize(1):  # lanes differ in length: one at a time
             paused = kernel.runtime_steps(
-                lake.next_state, lake.reward, lake.flags, world.safety, slips, prm, state, ep,
+                lake.next_state, lake.reward, lake.flags, lake.cells_moved, world.safety, slips,
+                prm, state, ep,
             )  # fmt: skip
         loop_seconds += time.perf_counter() - start
         if not paused:

@@ -24,7 +24,6 @@ from ffrepro.agents.shield import (
     action_masks,
     allowed_mask,
     choose,
-    predicted_next,
     shield_masks,
 )
 from ffrepro.envs.lake import ACTION_DELTAS, FLAG_GOAL, FLAG_HOLE
@@ -135,19 +134,21 @@ def _ff_compute(tabs, cells, widths, ff_mask, ff_stamp, version, s):
 
 
 @nb.njit(cache=True, parallel=True)
-def runtime_steps(next_state, reward, flags, tabs, slips, prm, rt, ep):
+def runtime_steps(next_state, reward, flags, moved, tabs, slips, prm, rt, ep):
     """Run every lane through the schedule ``slips`` (one slip level per episode), pausing lanes
-    whose model is due for retraining. Lanes run in parallel threads; each has its own RNG, so
-    the results do not depend on the number of threads. Returns the number of lanes paused."""
+    whose model is due for retraining. ``next_state``, ``reward``, ``flags`` and ``moved`` are the
+    lake's :class:`~ffrepro.envs.lake.TransitionTables`. Lanes run in parallel threads; each has
+    its own RNG, so the results do not depend on the number of threads. Returns the number of lanes
+    paused."""
     n_lanes = rt.q.shape[0]
     paused = 0
     for lane in nb.prange(n_lanes):  # callers hand lanes out one at a time (parallel_chunksize)
-        paused += _runtime_lane(next_state, reward, flags, tabs, slips, prm, rt, ep, lane)
+        paused += _runtime_lane(next_state, reward, flags, moved, tabs, slips, prm, rt, ep, lane)
     return paused
 
 
 @nb.njit(cache=True)
-def _runtime_lane(next_state, reward, flags, tabs, slips, prm, rt, ep, lane):
+def _runtime_lane(next_state, reward, flags, moved, tabs, slips, prm, rt, ep, lane):
     """One lane of :func:`runtime_steps`; returns 1 if it is paused for retraining.
 
     While it runs, the lane keeps its scalars in locals, works on copies of its small arrays (a
@@ -191,9 +192,10 @@ def _runtime_lane(next_state, reward, flags, tabs, slips, prm, rt, ep, lane):
         terminated = (f & (FLAG_HOLE | FLAG_GOAL)) != 0
         # model check, Fear Field widths, samples (Algorithm 1)
         if shield:
-            p = predicted_next(tabs.room_ahead, tabs.width, s, a, cells[a])
-            err_row = abs(tabs.row[p] - tabs.row[s2])
-            err_col = abs(tabs.col[p] - tabs.col[s2])
+            # both cells lie on the action's ray from s: the error is along its axis only
+            err = abs(min(cells[a], tabs.room_ahead[s, a]) - moved[m - 1, s, a])
+            vertical = a == 1 or a == 3
+            err_row, err_col = (err, 0) if vertical else (0, err)
             if ff and (err_row or err_col or d_row or d_col) and update_widths(
                 widths_seen, widths, t_robot, err_row, err_col,
                 prm.lambda_bar, prm.safety_factor, prm.n_steps,
