@@ -71,7 +71,11 @@ class Pretrained:
     steps: np.ndarray
     outcome: np.ndarray
     greedy_outcome: np.ndarray  # (T,) TIMEOUT / GOAL / HOLE
-    loop_seconds: float  # in the compiled loop
+    loop_call_seconds: np.ndarray  # time in each call of the compiled loop
+
+    @property
+    def loop_seconds(self) -> float:
+        return float(self.loop_call_seconds.sum())
 
     @property
     def greedy_success(self) -> float:
@@ -88,17 +92,15 @@ class Pretrained:
 
     def to_arrays(self) -> dict[str, np.ndarray]:
         arrays = {k: getattr(self, k) for k in ARRAYS}
-        arrays |= {f"model.{k}": np.asarray(v) for k, v in self.model_state.items()}
-        return arrays | {"loop_seconds": np.array(self.loop_seconds)}
+        return arrays | {f"model.{k}": np.asarray(v) for k, v in self.model_state.items()}
 
     @classmethod
     def from_arrays(cls, arrays: dict[str, np.ndarray]) -> Pretrained:
         model = {k[6:]: v for k, v in arrays.items() if k.startswith("model.")}
-        return cls(**{k: arrays[k] for k in ARRAYS}, model_state=model,
-                   loop_seconds=float(arrays["loop_seconds"]))
+        return cls(**{k: arrays[k] for k in ARRAYS}, model_state=model)
 
 
-ARRAYS = ("q", "visits", "reward", "steps", "outcome", "greedy_outcome")
+ARRAYS = ("q", "visits", "reward", "steps", "outcome", "greedy_outcome", "loop_call_seconds")
 
 
 def nominal_samples(world: World, n: int, rng: np.random.Generator) -> tuple[np.ndarray, ...]:
@@ -168,7 +170,7 @@ def pretrain(
     for lane in range(n_tests):
         shield_masks(world.safety, cells[lane], state.shield_mask[lane])
     lake = world.lake
-    ended, loop_seconds = 0, 0.0
+    ended, call_seconds = 0, []
     with progress(total=n_tests * n_ep, desc="pretrain episodes", disable=quiet) as bar:
         while True:
             start = time.perf_counter()
@@ -178,7 +180,7 @@ def pretrain(
                     offsets, starts, settings.n_e, settings.epsilon, settings.epsilon_decay,
                     state, reward, steps, outcome, epsilon, chunk_steps,
                 )  # fmt: skip
-            loop_seconds += time.perf_counter() - start
+            call_seconds.append(time.perf_counter() - start)
             if not unfinished:
                 break
             now = int(np.minimum(state.next_episode - n_envs, n_ep).clip(0).sum())
@@ -194,5 +196,6 @@ def pretrain(
         np.array([lane_seed(s, GREEDY_STREAM) for s in test_seeds], np.uint64),
     )
     return Pretrained(
-        state.q, models.state_dict(), state.visits, reward, steps, outcome, greedy, loop_seconds
+        state.q, models.state_dict(), state.visits, reward, steps, outcome, greedy,
+        np.array(call_seconds),
     )

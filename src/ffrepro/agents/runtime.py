@@ -32,8 +32,12 @@ class RuntimeResult:
     q: np.ndarray  # (V, T, S, 4) final Q-tables
     cells: np.ndarray  # (V, T, 4) cells each action is predicted to move by the final models
     retraining_rounds: int
-    loop_seconds: float  # in the compiled loop
+    loop_call_seconds: np.ndarray  # time in each call of the compiled loop (rounds + 1 calls)
     retraining_seconds: float  # in batched model fits
+
+    @property
+    def loop_seconds(self) -> float:
+        return float(self.loop_call_seconds.sum())
 
     def to_arrays(self) -> dict[str, np.ndarray]:
         return {
@@ -41,16 +45,16 @@ class RuntimeResult:
             **{f"episodes.{k}": v for k, v in self.episodes._asdict().items()},
             "q": self.q.astype(np.float32),
             "cells": self.cells,
-            "timing": np.array([self.retraining_rounds, self.loop_seconds,
-                                self.retraining_seconds]),
+            "timing": np.array([self.retraining_rounds, self.retraining_seconds]),
+            "loop_call_seconds": self.loop_call_seconds,
         }
 
     @classmethod
     def from_arrays(cls, arrays: dict[str, np.ndarray]) -> RuntimeResult:
         episodes = kernel.Episodes(*(arrays[f"episodes.{k}"] for k in kernel.Episodes._fields))
-        rounds, loop_s, fit_s = arrays["timing"]
+        rounds, fit_s = arrays["timing"]
         return cls([str(v) for v in arrays["variants"]], episodes, arrays["q"], arrays["cells"],
-                   int(rounds), float(loop_s), float(fit_s))
+                   int(rounds), arrays["loop_call_seconds"], float(fit_s))
 
 
 def new_runtime_state(
@@ -99,7 +103,7 @@ def new_runtime_state(
         visit_buffer=zeros(n_lanes, k_b),
         visit_fill=zeros(n_lanes),
         visit_head=zeros(n_lanes),
-        visit_counts=zeros(n_lanes, n_states),
+        visit_counts=zeros(n_lanes, n_states, dtype=np.int32),  # at most k_b
         visit_looping=zeros(n_lanes),
         rng=rng,
     )
@@ -155,8 +159,7 @@ def adapt(
     )
     lake = world.lake
     slips = slips.astype(np.int64)
-    rounds = 0
-    loop_seconds = fit_seconds = 0.0
+    rounds, call_seconds, fit_seconds = 0, [], 0.0
     while True:
         start = time.perf_counter()
         with numba.parallel_chunksize(1):  # lanes differ in length: one at a time
@@ -164,7 +167,7 @@ def adapt(
                 lake.next_state, lake.reward, lake.flags, lake.cells_moved, world.safety, slips,
                 prm, state, ep,
             )  # fmt: skip
-        loop_seconds += time.perf_counter() - start
+        call_seconds.append(time.perf_counter() - start)
         if not paused:
             break
         start = time.perf_counter()
@@ -197,6 +200,6 @@ def adapt(
         by_variant(state.q),
         by_variant(state.cells),
         rounds,
-        loop_seconds,
+        np.array(call_seconds),
         fit_seconds,
     )

@@ -100,7 +100,7 @@ class Runtime(NamedTuple):
     visit_buffer: np.ndarray  # (L, k_b) int64 adaptive exploration's FIFO
     visit_fill: np.ndarray  # (L,) int64
     visit_head: np.ndarray  # (L,) int64
-    visit_counts: np.ndarray  # (L, S) int64
+    visit_counts: np.ndarray  # (L, S) int32
     visit_looping: np.ndarray  # (L,) int64 states seen >= n_loop times in the buffer (ae.push)
     rng: np.ndarray  # (L,) uint64
 
@@ -164,6 +164,7 @@ def _runtime_lane(next_state, reward, flags, moved, tabs, slips, prm, rt, ep, la
     q, cells = borrow(rt.q[lane]), borrow(rt.cells[lane])
     shield_mask, ff_mask = borrow(rt.shield_mask[lane]), borrow(rt.ff_mask[lane])
     ff_stamp, widths_seen = borrow(rt.ff_stamp[lane]), borrow(rt.widths_seen[lane])
+    sample_u, sample_d = borrow(rt.sample_u[lane]), borrow(rt.sample_d[lane])
     own_rng, own_widths = rt.rng[lane : lane + 1].copy(), rt.widths[lane].copy()
     rng, widths = borrow(own_rng), borrow(own_widths)  # the write-back keeps the copies alive
     shield, ff, adaptive = rt.use_shield[lane], rt.use_ff[lane], rt.use_adaptive[lane]
@@ -204,10 +205,10 @@ def _runtime_lane(next_state, reward, flags, moved, tabs, slips, prm, rt, ep, la
             if not armed and (err_row > prm.lambda_bar or err_col > prm.lambda_bar):
                 armed, since = True, 0
             if not f:  # a motion cut short by a wall, hole or goal shows no dynamics
-                rt.sample_u[lane, head, 0] = ACTION_DELTAS[a, 0]
-                rt.sample_u[lane, head, 1] = ACTION_DELTAS[a, 1]
-                rt.sample_d[lane, head, 0] = tabs.row[s2] - tabs.row[s]
-                rt.sample_d[lane, head, 1] = tabs.col[s2] - tabs.col[s]
+                sample_u[head, 0] = ACTION_DELTAS[a, 0]
+                sample_u[head, 1] = ACTION_DELTAS[a, 1]
+                sample_d[head, 0] = moved[m - 1, s, a] * ACTION_DELTAS[a, 0]  # along a's ray
+                sample_d[head, 1] = moved[m - 1, s, a] * ACTION_DELTAS[a, 1]
                 head = head + 1 if head + 1 < n_samples else 0
                 fill = min(fill + 1, n_samples)
                 since += armed
