@@ -193,6 +193,15 @@ def test_the_sweep_report_has_every_file_with_finite_numbers_and_rebuilds_on_dem
     again = ffrepro("stage=report", "report.name=again", cwd=tmp_path)
     assert "report of" in again.stdout
     assert (tmp_path / "reports" / "again" / "summary.md").exists()
+    # without the sweep's pretraining in the store (a code edit changes its key), no fig9, and
+    # nothing is pretrained
+    for stored in (tmp_path / ".ffrepro" / "pretrain").glob("*.npz"):
+        stored.unlink()
+    third = ffrepro("stage=report", "report.name=third", cwd=tmp_path)
+    assert "fig9 left out" in third.stdout
+    assert (tmp_path / "reports" / "third" / "fig8.png").exists()
+    assert not (tmp_path / "reports" / "third" / "fig9.png").exists()
+    assert not list((tmp_path / ".ffrepro" / "pretrain").glob("*.npz"))
     client, runs = runs_of(tmp_path)
     parent = next(r for r in runs if r.data.tags.get("kind") == "sweep")
     assert "report/summary.md" in artifact_paths(client, parent.info.run_id)

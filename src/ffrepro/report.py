@@ -17,16 +17,15 @@ from omegaconf import DictConfig, OmegaConf
 
 from ffrepro import metrics as m
 from ffrepro import plots, reference
-from ffrepro.agents.pretraining import RUNTIME_STREAM
+from ffrepro.agents.pretraining import RUNTIME_STREAM, Pretrained
 from ffrepro.agents.shield import predicted_cells
-from ffrepro.agents.variants import LABELS, PAPER_VARIANTS, variants_from_config
+from ffrepro.agents.variants import PAPER_VARIANTS, variant_label, variants_from_config
 from ffrepro.envs.lake import ACTION_DELTAS
 from ffrepro.envs.maps import holes_of, load_map
 from ffrepro.job import Job
 from ffrepro.kernels.rng import lane_seed
 from ffrepro.plots import plt
 from ffrepro.safety import fear_field_mask
-from ffrepro.stages import pretrain as pretrain_stage
 from ffrepro.tables import fmt, per_test, table2_from_summaries, write_csv, write_table
 
 # SPEC §11: the paper's Table 2 (unsafe states, % of performed steps).
@@ -118,7 +117,7 @@ def convergence_rows(jobs: list[JobData], boot: dict) -> list[dict]:
             for k, (slip, length) in enumerate(periods):
                 share = m.bootstrap((first[:, k] >= 0).astype(float), **boot)
                 rows.append({
-                    "variant": name, "label": LABELS.get(name, name), "curriculum": curriculum,
+                    "variant": name, "label": variant_label(name), "curriculum": curriculum,
                     "period": k, "slip": slip, "episodes": length,
                     "median_episodes_to_converge": m.censored_median(first[:, k]),
                     "share_converged": share.value, "share_low": share.low,
@@ -144,7 +143,7 @@ def write_convergence(rows: list[dict], stem: Path) -> list[Path]:
             med = r["median_episodes_to_converge"]
             cells.append(f"{'—' if med != med else f'{med:.0f}'} / {r['share_converged']:.0%} "
                          f"[{r['share_low']:.0%}, {r['share_high']:.0%}]")  # fmt: skip
-        lines.append(f"| {LABELS.get(name, name)} | {curriculum} | " + " | ".join(cells) + " |")
+        lines.append(f"| {variant_label(name)} | {curriculum} | " + " | ".join(cells) + " |")
     md_path.write_text("\n".join(lines) + "\n")
     return [csv_path, md_path]
 
@@ -178,7 +177,7 @@ def fig10_11(jobs: list[JobData], out: Path) -> list[Path]:
             for lab, j, style in (("with CL", on, "-"), ("without CL", off, "--"))
             if j and name in j.curves
         ]
-        panels.append((LABELS.get(name, name), lines))
+        panels.append((variant_label(name), lines))
     paths = [
         plots.reward_curves(
             panels,
@@ -189,7 +188,7 @@ def fig10_11(jobs: list[JobData], out: Path) -> list[Path]:
         )
     ]
     if on is not None:
-        lines = [(LABELS.get(n, n), on.curves[n], "-") for n in names if n in on.curves]
+        lines = [(variant_label(n), on.curves[n], "-") for n in names if n in on.curves]
         paths.append(
             plots.reward_curves(
                 [("with CL pretraining", lines)],
@@ -210,7 +209,12 @@ def fig9(job: JobData, path: Path, episodes_per_period: int) -> Path | None:
         return None
     variant = next((v for v in variants if v.name == "adaptive"), variants[0])
     runner = Job(cfg, job.folder, quiet=True)
-    pretrained, _ = pretrain_stage.run(runner)
+    stored = runner.store.load("pretrain", runner.pretrain_key(runner.pretrain_settings()))
+    if stored is None:  # pretraining now would mix code versions, and take minutes
+        print(f"report: fig9 left out: the pretraining of {job.folder} is not in the store "
+              f"{runner.store.root} for this code version; rerun the sweep to draw it")
+        return None
+    pretrained = Pretrained.from_arrays(stored)
     models = pretrained.models(cfg.model, [0])
     cells = predicted_cells(models.displacement_table(np.array([0]))[0])
     n = episodes_per_period
@@ -273,7 +277,7 @@ def fig9(job: JobData, path: Path, episodes_per_period: int) -> Path | None:
         ax.set_xticks([])
         ax.set_yticks([])
     fig.suptitle(
-        f"Fig. 9: {LABELS.get(variant.name, variant.name)} (test 0, with the periods "
+        f"Fig. 9: {variant_label(variant.name)} (test 0, with the periods "
         f"cut to {n} episodes), per slip level its first episode that reaches the goal "
         f"(else the closest), near the goal (last {size} x {size} cells).\nOrange: Fear "
         "Field cells (widest delta of the episode); green dots: executed actions; red "
@@ -351,7 +355,7 @@ def claim_h2(jobs, rows, conv):
             ours = "no clear effect"
         paper = "CL lowers it" if paper_ratio > 1 else "CL raises it"
         matches += ours == paper
-        parts.append(f"{LABELS[name]}: W/o / W/ CL = {fmt(value, low, high)}, unsafe states "
+        parts.append(f"{variant_label(name)}: W/o / W/ CL = {fmt(value, low, high)}, unsafe states "
                      f"{off_total} / {on_total} ({ours}; paper {paper_ratio:.3g}, {paper})")
     shares = {c: [r["share_converged"] for r in conv if r["variant"] == "adaptive"
                   and r["curriculum"] == c and r["slip"] > 0] for c in ("off", "on")}  # fmt: skip
@@ -466,7 +470,7 @@ def write_summary(out: Path, rows, claims, jobs) -> Path:
         ours = [fmt(*_cell(rows, "unsafe_pct_steps", name, k)) for k in ("wo_cl", "w_cl", "ratio")]
         paper = [f"{v:.4g}" for v in PAPER_TABLE2[name]]
         lines.append(
-            f"| {LABELS[name]} | {ours[0]} | {paper[0]} | {ours[1]} | {paper[1]} | "
+            f"| {variant_label(name)} | {ours[0]} | {paper[0]} | {ours[1]} | {paper[1]} | "
             f"{ours[2]} | {paper[2]} |"
         )
     lines += ["", "The map, the schedule's lengths and `n_e` are not published: the numbers are "

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ffrepro import metrics as m
-from ffrepro.agents.variants import LABELS, PAPER_VARIANTS
+from ffrepro.agents.variants import PAPER_VARIANTS, variant_label
 
 MEASURES = {
     "unsafe_pct_steps": "unsafe states, % of performed steps",
@@ -39,7 +39,7 @@ def table2_from_summaries(summaries: list[dict], metrics_cfg) -> list[dict]:
             row = {
                 "measure": measure,
                 "variant": name,
-                "label": LABELS.get(name, name),
+                "label": variant_label(name),
                 "tests_off": len(off),
                 "tests_on": len(on),
             }

@@ -8,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ffrepro.agents import adaptive_exploration as ae
+from ffrepro.agents.curriculum import task_of_episode
 from ffrepro.agents.fear_field import (
     effective_width,
     instantaneous_width,
@@ -113,3 +114,9 @@ def test_looping_states_agree_with_a_counter_over_the_last_k_b_states(states, k_
         assert looping == sum(c >= n_loop for c in window.values())
         # the paper's rule: explore when the mode occurs at least n_loop times
         assert (ae.adapted_epsilon(looping, 0.1) > 0) == (max(window.values()) >= n_loop)
+
+
+def test_curriculum_task_of_each_episode_by_hand():
+    # n_e = 3 episodes per task, 2 tasks: 0-2 task 1, 3-5 task 2, then the start (0, 0) (task 0)
+    assert [task_of_episode(e, 3, 2) for e in range(8)] == [1, 1, 1, 2, 2, 2, 0, 0]
+    assert [task_of_episode(e, 0, 2) for e in range(3)] == [0, 0, 0]  # without curriculum

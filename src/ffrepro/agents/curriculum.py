@@ -9,6 +9,7 @@ once ``d`` reaches the start's own distance, the start ``(0, 0)``.
 
 from __future__ import annotations
 
+import numba as nb
 import numpy as np
 
 from ffrepro.envs.lake import TransitionTables, goal_distance
@@ -40,3 +41,12 @@ def task_starts(
     offsets = np.zeros(n_tasks + 2, np.int64)
     offsets[2:] = np.cumsum([len(c) for c in lists])
     return offsets, np.concatenate(lists).astype(np.int64)
+
+
+@nb.njit(cache=True, inline="always")
+def task_of_episode(episode, n_e, n_tasks):
+    """Eq. 12: the task ``min(e // n_e + 1, tasks)`` of episode ``e`` while the curriculum lasts
+    (its first ``n_e * tasks`` episodes); 0 after it or without one (start at ``(0, 0)``)."""
+    if n_e > 0 and episode < n_e * n_tasks:
+        return min(episode // n_e + 1, n_tasks)
+    return 0

@@ -25,16 +25,17 @@ LABELS = {
 }
 
 
+def variant_label(name: str) -> str:
+    """The paper's name of a variant (Table 2); a variant of one's own keeps its config name."""
+    return LABELS.get(name, name)
+
+
 @dataclass(frozen=True)
 class Variant:
     name: str
     shield: bool
     fear_field: bool
     adaptive_exploration: bool
-
-    @property
-    def label(self) -> str:
-        return LABELS.get(self.name, self.name)
 
 
 def variants_from_config(variants: Mapping) -> list[Variant]:

@@ -17,6 +17,7 @@ import numba as nb
 import numpy as np
 
 from ffrepro.agents import adaptive_exploration as ae
+from ffrepro.agents.curriculum import task_of_episode
 from ffrepro.agents.fear_field import update_widths
 from ffrepro.agents.qlearning import greedy, linear_epsilon, max_over, propose, td_target
 from ffrepro.agents.shield import (
@@ -311,9 +312,8 @@ def _start_episode(inst, i, e, visits, task_offsets, task_cells, n_e, epsilon0, 
     """Give instance ``i`` episode ``e``: its start (curriculum, Eq. 12) and ``epsilon[e]``."""
     inst.episode_of[i] = e
     inst.t_episode[i] = 0
-    n_tasks = task_offsets.shape[0] - 2
-    if n_e > 0 and e < n_e * n_tasks:  # curriculum task i = min(e // n_e + 1, tasks)
-        task = min(e // n_e + 1, n_tasks)
+    task = task_of_episode(e, n_e, task_offsets.shape[0] - 2)
+    if task:
         lo, hi = task_offsets[task], task_offsets[task + 1]
         start = task_cells[lo + integer(inst.rng, 0, hi - lo)]
     else:

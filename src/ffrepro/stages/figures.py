@@ -12,7 +12,7 @@ import numpy as np
 
 from ffrepro import plots
 from ffrepro.agents.pretraining import Pretrained
-from ffrepro.agents.variants import LABELS
+from ffrepro.agents.variants import variant_label
 from ffrepro.job import Job
 from ffrepro.stages import pretrain as pretrain_stage
 
@@ -47,7 +47,7 @@ def run(job: Job, pretrained: Pretrained, metrics: dict) -> list[Path]:
     )
     curriculum = "with CL" if on else "without CL"
     rewards = plots.reward_curves(
-        [(LABELS.get(name, name), [(curriculum, curves, "-")])
+        [(variant_label(name), [(curriculum, curves, "-")])
          for name, curves in metrics["curves"].items()],
         job.schedule.periods, job.out_dir / "reward.png",
         f"Runtime adaptation, {curriculum} pretraining (Fig. 10)",
