@@ -8,7 +8,8 @@ Measured on the shipped 100 x 100 lake with the paper's hyperparameters:
   plain-Python reference (:mod:`ffrepro.reference`) in the same run, on a short run of the same
   loop (the first ``--reference-episodes`` pretraining episodes of one test; one robot for half as
   many episodes at slip 0, then at slip 3, without retraining);
-- seconds per batched retraining round of 200 lanes (1000 samples, 100 epochs, batch 6).
+- seconds per batched retraining round of 200 lanes (1000 samples, 100 epochs, batch 6), the
+  best of ``--repeat`` rounds.
 
 Compilation is not timed: every loop runs once on a small problem first. Every run of a compiled
 loop gives the same numbers and makes the same calls (runtime: one per retraining round, and the
@@ -53,9 +54,8 @@ def _timed(fn, *args) -> float:
 
 def _lane_steps_per_s(name: str, steps: list[np.ndarray], calls: list[np.ndarray]) -> dict:
     """Throughput of repeated runs of the same work: best call by call, and best whole run."""
-    if any(not np.array_equal(steps[0], other) for other in steps[1:]) or len(
-        {len(c) for c in calls}
-    ) > 1:
+    same_steps = all(np.array_equal(steps[0], other) for other in steps[1:])
+    if not same_steps or len({len(c) for c in calls}) > 1:
         raise RuntimeError("repeated runs differ: the loop is not deterministic")
     total = steps[0].sum()
     return {
@@ -182,7 +182,9 @@ def main(argv: list[str] | None = None) -> None:
         )
     if "retraining" not in args.skip:
         benchmark_retraining(n_lanes=4)  # warm-up
-        results["retraining_seconds_per_round"] = benchmark_retraining(n_lanes=args.retrain_lanes)
+        results["retraining_seconds_per_round"] = benchmark_retraining(
+            n_lanes=args.retrain_lanes, repeats=args.repeat
+        )
         results["retraining_round_lanes"] = args.retrain_lanes
     for name, value in results.items():
         print(f"{name}: {value:.4g}", flush=True)
