@@ -197,10 +197,11 @@ def test_the_sweep_report_has_every_file_with_finite_numbers_and_rebuilds_on_dem
     # nothing is pretrained
     for stored in (tmp_path / ".ffrepro" / "pretrain").glob("*.npz"):
         stored.unlink()
-    third = ffrepro("stage=report", "report.name=third", cwd=tmp_path)
+    assert (tmp_path / "reports" / "again" / "fig9.png").exists()
+    third = ffrepro("stage=report", "report.name=again", cwd=tmp_path)  # rebuilt in place
     assert "fig9 left out" in third.stdout
-    assert (tmp_path / "reports" / "third" / "fig8.png").exists()
-    assert not (tmp_path / "reports" / "third" / "fig9.png").exists()
+    assert (tmp_path / "reports" / "again" / "fig8.png").exists()
+    assert not (tmp_path / "reports" / "again" / "fig9.png").exists()  # the old one is gone
     assert not list((tmp_path / ".ffrepro" / "pretrain").glob("*.npz"))
     client, runs = runs_of(tmp_path)
     parent = next(r for r in runs if r.data.tags.get("kind") == "sweep")

@@ -8,17 +8,18 @@ Measured on the shipped 100 x 100 lake with the paper's hyperparameters:
   plain-Python reference (:mod:`ffrepro.reference`) in the same run, on a short run of the same
   loop (the first ``--reference-episodes`` pretraining episodes of one test; one robot for half as
   many episodes at slip 0, then at slip 3, without retraining);
-- seconds per batched retraining round of 200 lanes (1000 samples, 100 epochs, batch 6), the
-  best of ``--repeat`` rounds.
+- seconds per batched retraining round of 200 lanes (1000 samples, 100 epochs, batch 6).
 
 Compilation is not timed: every loop runs once on a small problem first. Every run of a compiled
 loop gives the same numbers and makes the same calls (runtime: one per retraining round, and the
 last; pretraining: one per ``chunk_steps`` steps); only the time differs. As ``timeit`` advises,
-slower repeats measure the rest of the machine, so each figure takes the best of ``--repeat``
-runs, call by call: ``lane-steps / sum over calls of the call's fastest time``. On this shared
-2-core VM a call sometimes takes several times its usual time (the host takes a core away; it
-happens without torch, with one thread too), and the best whole run would carry those stalls.
-That figure, the fastest whole run, is printed too, as ``..._best_run``.
+slower repeats measure the rest of the machine, so the compiled loops' figures take the best of
+``--repeat`` runs, call by call: ``lane-steps / sum over calls of the call's fastest time``. On
+this shared 2-core VM a call sometimes takes several times its usual time (the host takes a core
+away; it happens without torch, with one thread too), and the best whole run would carry those
+stalls. The sum is a time no single run took (it also drops each call's ordinary jitter), so the
+fastest whole run is printed too, as ``..._best_run``. The plain-Python reference and the core's
+loops run once; the retraining round is the best of ``--repeat`` rounds.
 """
 
 from __future__ import annotations
@@ -159,7 +160,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--reference-episodes", type=int, default=40, help="episodes of the plain-Python runs"
     )
-    parser.add_argument("--repeat", type=int, default=5, help="runs of each compiled loop")
+    parser.add_argument(
+        "--repeat", type=int, default=5, help="runs of each compiled loop, and retraining rounds"
+    )
     parser.add_argument("--lanes", type=int, default=200, help="lanes of the core benchmark")
     parser.add_argument("--steps", type=int, default=200_000, help="steps per lane (core)")
     parser.add_argument("--gym-steps", type=int, default=50_000, help="steps of Gymnasium's loop")

@@ -213,6 +213,7 @@ def fig9(job: JobData, path: Path, episodes_per_period: int) -> Path | None:
     if stored is None:  # pretraining now would mix code versions, and take minutes
         print(f"report: fig9 left out: the pretraining of {job.folder} is not in the store "
               f"{runner.store.root} for this code version; rerun the sweep to draw it")
+        path.unlink(missing_ok=True)  # an older fig9.png here would not belong to this report
         return None
     pretrained = Pretrained.from_arrays(stored)
     models = pretrained.models(cfg.model, [0])
