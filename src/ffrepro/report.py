@@ -17,7 +17,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from ffrepro import metrics as m
 from ffrepro import plots, reference
-from ffrepro.agents.pretraining import RUNTIME_STREAM, Pretrained
+from ffrepro.agents.pretraining import RUNTIME_STREAM
 from ffrepro.agents.shield import predicted_cells
 from ffrepro.agents.variants import PAPER_VARIANTS, variant_label, variants_from_config
 from ffrepro.envs.lake import ACTION_DELTAS
@@ -26,6 +26,7 @@ from ffrepro.job import Job
 from ffrepro.kernels.rng import lane_seed
 from ffrepro.plots import plt
 from ffrepro.safety import fear_field_mask
+from ffrepro.stages import pretrain as pretrain_stage
 from ffrepro.tables import fmt, per_test, table2_from_summaries, write_csv, write_table
 
 # SPEC §11: the paper's Table 2 (unsafe states, % of performed steps).
@@ -209,13 +210,12 @@ def fig9(job: JobData, path: Path, episodes_per_period: int) -> Path | None:
         return None
     variant = next((v for v in variants if v.name == "adaptive"), variants[0])
     runner = Job(cfg, job.folder, quiet=True)
-    stored = runner.store.load("pretrain", runner.pretrain_key(runner.pretrain_settings()))
-    if stored is None:  # pretraining now would mix code versions, and take minutes
+    pretrained = pretrain_stage.load(runner)
+    if pretrained is None:  # pretraining now would mix code versions, and take minutes
         print(f"report: fig9 left out: the pretraining of {job.folder} is not in the store "
               f"{runner.store.root} for this code version; rerun the sweep to draw it")
         path.unlink(missing_ok=True)  # an older fig9.png here would not belong to this report
         return None
-    pretrained = Pretrained.from_arrays(stored)
     models = pretrained.models(cfg.model, [0])
     cells = predicted_cells(models.displacement_table(np.array([0]))[0])
     n = episodes_per_period
@@ -291,8 +291,12 @@ def fig9(job: JobData, path: Path, episodes_per_period: int) -> Path | None:
     return path
 
 
+def _row(rows, measure, variant) -> dict | None:
+    return next((r for r in rows if r["measure"] == measure and r["variant"] == variant), None)
+
+
 def _cell(rows, measure, variant, key):
-    r = next((r for r in rows if r["measure"] == measure and r["variant"] == variant), None)
+    r = _row(rows, measure, variant)
     return None if r is None else (r[key], r[f"{key}_low"], r[f"{key}_high"])
 
 
@@ -334,8 +338,7 @@ def claim_h1(jobs):
 
 
 def _in_both_curricula(rows, variant) -> bool:
-    r = next((r for r in rows if r["measure"] == "unsafe_pct_steps" and r["variant"] == variant),
-             None)  # fmt: skip
+    r = _row(rows, "unsafe_pct_steps", variant)
     return r is not None and r["tests_off"] > 0 and r["tests_on"] > 0
 
 

@@ -6,15 +6,21 @@ from ffrepro.agents.pretraining import Pretrained, PretrainSettings, pretrain
 from ffrepro.job import Job
 
 
+def load(job: Job, settings: PretrainSettings | None = None) -> Pretrained | None:
+    """The stored pretraining of ``job`` (or of other ``settings``), or None."""
+    stored = job.store.load("pretrain", job.pretrain_key(settings or job.pretrain_settings()))
+    return None if stored is None else Pretrained.from_arrays(stored)
+
+
 def run(job: Job, settings: PretrainSettings | None = None) -> tuple[Pretrained, bool]:
     """The pretrained tables of ``job`` (or of other ``settings`` on the same lake); the flag
     says whether they came from the cache."""
     settings = settings or job.pretrain_settings()
     key = job.pretrain_key(settings)
     with job.store.locked("pretrain", key):
-        stored = job.store.load("pretrain", key)
+        stored = load(job, settings)
         if stored is not None:
-            return Pretrained.from_arrays(stored), True
+            return stored, True
         result = pretrain(
             job.world, settings, job.params, job.cfg.model, job.test_seeds, quiet=job.quiet
         )
