@@ -98,7 +98,7 @@ def check_smoke_sweep(client: MlflowClient) -> tuple:
     assert "report/summary.md" in artifact_paths(client, parent.info.run_id)
     # the children: same param keys, no machine paths, headline metrics, series
     assert children[0].data.params.keys() == children[1].data.params.keys()
-    episodes = 10 + 15 + 10
+    bins = [0, 10, 25]  # periods of 10, 15, 10 episodes; a point per 20 episodes in a period
     for child in children:
         assert child.info.status == "FINISHED"
         tags, params = child.data.tags, child.data.params
@@ -115,10 +115,10 @@ def check_smoke_sweep(client: MlflowClient) -> tuple:
             assert m[f"{variant}/unsafe_per_1M_steps"] == pytest.approx(
                 m[f"{variant}/unsafe_pct_steps"] * 1e4)  # fmt: skip
             history = client.get_metric_history(child.info.run_id, f"{variant}/reward_mean")
-            assert sorted(h.step for h in history) == list(range(episodes))
+            assert sorted(h.step for h in history) == bins
             assert all(math.isfinite(h.value) for h in history)
             blocks = client.get_metric_history(child.info.run_id, f"{variant}/shield_blocks")
-            assert sorted(h.step for h in blocks) == list(range(episodes))  # the series alone
+            assert sorted(h.step for h in blocks) == bins  # the series alone
         files = artifact_paths(client, child.info.run_id)
         for name in ("config.yaml", "versions.json", "summary.json", "episodes_mean.csv",
                      "figures/reward.png", "figures/pretrain_heatmap.png"):  # fmt: skip

@@ -1,13 +1,22 @@
 """Where MLflow writes (the configured store, however many times a process sets it up) and
-what: params with the same keys in every run, the sweep's overrides, Table 2 as metrics."""
+what: params with the same keys in every run, the sweep's overrides, Table 2 as metrics, the
+per-episode series in bins; and that only the tracking module imports MLflow, on first use."""
 
+import ast
 import json
+import math
+import subprocess
+import sys
+from pathlib import Path
 
+import numpy as np
 import pytest
 from mlflow.tracking import MlflowClient
 from omegaconf import OmegaConf
 
+import ffrepro
 from ffrepro import tracking
+from ffrepro.stages.metrics import binned
 
 
 @pytest.mark.skipif(bool(tracking.USER_URI), reason="MLFLOW_TRACKING_URI set by the user")
@@ -61,3 +70,100 @@ def test_table2_metrics_keep_the_percent_and_add_a_rate_per_million_steps():
         "table2/fear_field/off": 0.0, "table2/fear_field/off_per_1M_steps": 0.0,
         "table2/fear_field/on": 1.5e-05, "table2/fear_field/on_per_1M_steps": 0.15,
     })  # fmt: skip  (an undefined ratio is left out; only the per-step measure)
+
+
+def _mlflow_imports(tree: ast.AST) -> list[int]:
+    """Lines that import mlflow: ``import``/``from`` statements anywhere (lazy ones included),
+    and ``importlib.import_module("mlflow...")`` / ``__import__("mlflow...")``."""
+    lines = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom) and not node.level:
+            names = [node.module or ""]
+        elif isinstance(node, ast.Call) and node.args and isinstance(node.args[0], ast.Constant):
+            func = node.func
+            called = func.attr if isinstance(func, ast.Attribute) else getattr(func, "id", "")
+            names = [str(node.args[0].value)] if called in ("import_module", "__import__") else []
+        else:
+            continue
+        if any(name == "mlflow" or name.startswith("mlflow.") for name in names):
+            lines.append(node.lineno)
+    return lines
+
+
+def test_only_the_tracking_module_imports_mlflow():
+    src = Path(ffrepro.__file__).parent
+    found = {
+        path.relative_to(src).as_posix(): lines
+        for path in sorted(src.rglob("*.py"))
+        if (lines := _mlflow_imports(ast.parse(path.read_text(), str(path))))
+    }
+    assert set(found) == {"tracking.py"}, found
+
+
+def test_the_scan_sees_lazy_and_dynamic_imports():
+    code = """
+def f():
+    from mlflow.entities import Metric
+    import os, mlflow.tracking
+    importlib.import_module("mlflow")
+import mlflowish
+from . import mlflow
+"""
+    assert _mlflow_imports(ast.parse(code)) == [3, 4, 5]
+
+
+def test_mlflow_is_imported_only_when_a_run_needs_it():
+    """The CLI's entry, tracking and the stages import no MLflow: ``stage=map``, a config error
+    or a stage's module does not pay its seconds of imports."""
+    code = (
+        "import sys, ffrepro.__main__, ffrepro.tracking, ffrepro.pipeline, ffrepro.sweep; "
+        "assert 'mlflow' not in sys.modules, 'mlflow imported'"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-2000:]
+
+
+def test_a_series_is_binned_within_each_period():
+    values = np.array([1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0])
+    # periods of 3 and 4 episodes, 2 episodes a point: [0, 1] [2] | [3, 4] [5, 6]
+    assert binned(values, [(0, 3), (3, 4)], 2) == ([0, 2, 3, 5], [1.5, 3.0, 4.5, 6.5])
+    assert binned(values, [(0, 7)], 10) == ([0], [4.0])
+    assert binned(values, [(0, 7)], 1) == (list(range(7)), values.tolist())
+    steps, means = binned(np.array([np.nan, 1.0, np.nan, np.nan]), [(0, 4)], 2)
+    assert steps == [0, 2] and means[0] == 1.0 and math.isnan(means[1])  # NaNs left out
+
+
+@pytest.mark.skipif(bool(tracking.USER_URI), reason="MLFLOW_TRACKING_URI set by the user")
+def test_log_sends_everything_in_batches_mlflow_accepts(tmp_path, monkeypatch):
+    """A tracking server takes at most 1000 values a batch, 100 of them params (the SQLite
+    store takes more): 150 params and 1,101 metric values need two batches; NaNs left out."""
+    sizes = []
+    log_batch = MlflowClient.log_batch
+
+    def spy(self, run_id, metrics=(), params=(), tags=(), **kwargs):
+        sizes.append((len(metrics), len(params)))
+        return log_batch(self, run_id, metrics=metrics, params=params, tags=tags, **kwargs)
+
+    monkeypatch.setattr(MlflowClient, "log_batch", spy)
+    experiment_id = tracking.setup(OmegaConf.create({"root": str(tmp_path), "experiment": "t"}))
+    with tracking.job_run(experiment_id, "batches", {}) as run_id:
+        (tmp_path / "a.txt").write_text("a")
+        tracking.log(run_id, tracking.Logged(
+            params={f"p{i}": str(i) for i in range(150)},
+            metrics={"one": 1.0, "undefined": float("nan")},
+            series={"s": (list(range(1100)), [0.5] * 1099 + [float("nan")]),
+                    "t": ([0, 20], [1.0, 2.0])},
+            artifacts=[(tmp_path / "a.txt", "files")],
+        ))  # fmt: skip
+    assert len(sizes) == 2 and all(m + p <= 1000 and p <= 100 for m, p in sizes), sizes
+    client = MlflowClient()
+    run = client.get_run(run_id)
+    assert len(run.data.params) == 150 and run.data.params["p149"] == "149"
+    assert run.data.metrics["one"] == 1.0 and "undefined" not in run.data.metrics
+    assert len(client.get_metric_history(run_id, "s")) == 1099
+    assert [(m.step, m.value) for m in client.get_metric_history(run_id, "t")] == [
+        (0, 1.0), (20, 2.0)
+    ]  # fmt: skip
+    assert [a.path for a in client.list_artifacts(run_id, "files")] == ["files/a.txt"]

@@ -1,36 +1,131 @@
-"""One job: run the chosen stages, log everything to MLflow, print a one-screen summary.
+"""One job: run the chosen stages, hand what each returns to MLflow, print a one-screen summary.
 
 ``stage=all`` runs pretrain -> runtime -> metrics -> figures. A stage run alone takes what the
 earlier ones stored (:mod:`ffrepro.store`): ``runtime`` pretrains only on a cache miss, ``metrics``
-and ``figures`` need the runtime results of the same config.
+and ``figures`` need the runtime results of the same config. Each step returns its part of the
+job's summary.json and what to log (:class:`ffrepro.tracking.Logged`); only
+:mod:`ffrepro.tracking` talks to MLflow.
 """
 
 from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
-import mlflow
-import numpy as np
 from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
 from ffrepro import source_hash, tracking
-from ffrepro.agents.attribution import COUNT_NAMES
+from ffrepro.agents.pretraining import Pretrained
+from ffrepro.agents.runtime import RuntimeResult
 from ffrepro.envs.maps import map_hash, map_text
 from ffrepro.job import Job
 from ffrepro.stages import metrics as metrics_stage
 from ffrepro.stages import pretrain as pretrain_stage
 from ffrepro.stages import runtime as runtime_stage
 from ffrepro.store import write_text
-from ffrepro.tables import write_csv
+from ffrepro.tracking import Logged
 
 PIPELINE = ("pretrain", "runtime", "metrics", "figures")
 
 
+@dataclass
+class Carried:
+    """What a step passes on to the later ones."""
+
+    pretrained: Pretrained | None = None
+    result: RuntimeResult | None = None
+    metrics: dict | None = None
+
+
+Step = Callable[[Job, Carried], tuple[dict, Logged]]  # -> (summary.json entries, what to log)
+
+
+def setup_step(job: Job, _: Carried) -> tuple[dict, Logged]:
+    """The job's config, package versions and lake, as files and params."""
+    out = job.out_dir
+    files = [
+        write_text(out / "config.yaml", OmegaConf.to_yaml(job.cfg, resolve=True)),
+        write_text(out / "versions.json", json.dumps(tracking.versions(), indent=1)),
+        write_text(out / "map.txt", map_text(job.desc)),  # the lake, whichever env.map made it
+    ]
+    params = tracking.params_of(job.cfg) | {"map_hash": map_hash(job.desc)}
+    return {}, Logged(params=params, artifacts=[(path, None) for path in files])
+
+
+def pretrain_step(job: Job, carried: Carried) -> tuple[dict, Logged]:
+    carried.pretrained, cached = pretrain_stage.run(job)
+    p = carried.pretrained
+    summary = {"greedy_success": p.greedy_success, "cached": cached, "loop_seconds": p.loop_seconds}
+    stored = job.store.path("pretrain", job.pretrain_key(job.pretrain_settings()))
+    metrics = {
+        "pretrain/greedy_success": p.greedy_success,
+        "pretrain/goal_rate_last_100": float((p.outcome[:, -100:] == 1).mean()),
+    }
+    return {"pretrain": summary}, Logged(metrics=metrics, artifacts=[(stored, "pretrain")])
+
+
+def _runtime_logged(job: Job, result: RuntimeResult) -> tuple[dict, Logged]:
+    summary = {
+        "retraining_rounds": result.retraining_rounds,
+        "loop_seconds": result.loop_seconds,
+        "retraining_seconds": result.retraining_seconds,
+        "lane_steps": int(result.episodes.steps.sum()),
+    }
+    stored = job.store.path("runtime", job.runtime_key())
+    return {"runtime": summary}, Logged(artifacts=[(stored, "runtime")])
+
+
+def runtime_step(job: Job, carried: Carried) -> tuple[dict, Logged]:
+    carried.result = runtime_stage.run(job, carried.pretrained)
+    return _runtime_logged(job, carried.result)
+
+
+def stored_runtime_step(job: Job, carried: Carried) -> tuple[dict, Logged]:
+    """The runtime results a metrics or figures stage run alone reads (loaded by run_job)."""
+    return _runtime_logged(job, carried.result)
+
+
+def metrics_step(job: Job, carried: Carried) -> tuple[dict, Logged]:
+    carried.metrics = metrics_stage.run(job, carried.result)
+    return {"variants": carried.metrics["variants"]}, metrics_stage.to_log(job, carried.metrics)
+
+
+def figures_step(job: Job, carried: Carried) -> tuple[dict, Logged]:
+    from ffrepro.stages import figures as figures_stage  # matplotlib: only to draw
+
+    paths, seconds = figures_stage.run(job, carried.pretrained, carried.metrics)
+    return {"figures": seconds}, Logged(artifacts=[(path, "figures") for path in paths])
+
+
+def plan(job: Job, stages: tuple[str, ...], carried: Carried) -> tuple[tuple[str, ...], list[Step]]:
+    """The stages to run and their steps in order. A metrics or figures stage alone first loads
+    the stored runtime results (a missing input stops before any compute); damaged ones (set
+    aside) are computed again, so the runtime stage joins the plan."""
+    stored = []
+    if "runtime" not in stages and {"metrics", "figures"} & set(stages):
+        carried.result = runtime_stage.load(job)
+        if carried.result is None:
+            stages = tuple(s for s in PIPELINE if s in {*stages, "runtime"})
+        else:
+            stored = [stored_runtime_step]
+    steps: list[Step] = [setup_step]
+    if {"pretrain", "runtime", "figures"} & set(stages):
+        steps.append(pretrain_step)
+    steps += [runtime_step] if "runtime" in stages else stored
+    if {"metrics", "figures"} & set(stages):
+        steps.append(metrics_step)
+    if "figures" in stages:
+        steps.append(figures_step)
+    return stages, steps
+
+
 def run_job(cfg: DictConfig) -> dict:
+    started = time.perf_counter()
     hydra_cfg = HydraConfig.get()
     out_dir = Path(hydra_cfg.runtime.output_dir)
     multirun = hydra_cfg.mode == RunMode.MULTIRUN
@@ -50,123 +145,30 @@ def run_job(cfg: DictConfig) -> dict:
     experiment_id = tracking.setup(cfg.tracking)
     parent = tracking.parent_run_id(hydra_cfg.sweep.dir) if multirun else None
     name = f"{agent}-cl_{curriculum}-seed{cfg.seed}"
-    started = time.perf_counter()
-    with tracking.job_run(experiment_id, name, tags, parent) as run:
-        tracking.log_params(cfg)
-        write_text(out_dir / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
-        write_text(out_dir / "versions.json", json.dumps(tracking.versions(), indent=1))
-        mlflow.log_artifact(str(out_dir / "config.yaml"))
-        mlflow.log_artifact(str(out_dir / "versions.json"))
-        write_text(out_dir / "map.txt", map_text(job.desc))  # the lake, whichever env.map made it
-        mlflow.log_artifact(str(out_dir / "map.txt"))
-        mlflow.log_param("map_hash", map_hash(job.desc))
+    with tracking.job_run(experiment_id, name, tags, parent) as run_id:
         summary = {
-            "run_id": run.info.run_id,
+            "run_id": run_id,
             "curriculum": curriculum,
             "seed": cfg.seed,
             "tests": cfg.tests,
             "agent": agent,
-            "stages": list(stages),
-            "schedule": [list(p) for p in job.schedule.periods],  # [slip, episodes] per period
         }
-        pretrained = result = metrics = None
-        if "runtime" not in stages and {"metrics", "figures"} & set(stages):
-            result = runtime_stage.load(job)  # first: a missing input stops before any compute
-            if result is None:  # damaged, and set aside: computed again
-                stages = tuple(s for s in PIPELINE if s in {*stages, "runtime"})
-                summary["stages"] = list(stages)
-        if {"pretrain", "runtime", "figures"} & set(stages):
-            pretrained, cached = pretrain_stage.run(job)
-            summary["pretrain"] = {
-                "greedy_success": pretrained.greedy_success,
-                "cached": cached,
-                "loop_seconds": pretrained.loop_seconds,
-            }
-            mlflow.log_metrics(
-                {
-                    "pretrain/greedy_success": pretrained.greedy_success,
-                    "pretrain/goal_rate_last_100": float(
-                        (pretrained.outcome[:, -100:] == 1).mean()
-                    ),
-                }
-            )
-            mlflow.log_artifact(
-                str(job.store.path("pretrain", job.pretrain_key(job.pretrain_settings()))),
-                "pretrain",
-            )
-        if "runtime" in stages:
-            result = runtime_stage.run(job, pretrained)
-        if result is not None:
-            summary["runtime"] = {
-                "retraining_rounds": result.retraining_rounds,
-                "loop_seconds": result.loop_seconds,
-                "retraining_seconds": result.retraining_seconds,
-                "lane_steps": int(result.episodes.steps.sum()),
-            }
-            mlflow.log_artifact(str(job.store.path("runtime", job.runtime_key())), "runtime")
-        if {"metrics", "figures"} & set(stages):
-            metrics = metrics_stage.run(job, result)
-            log_metrics(run.info.run_id, metrics)
-            summary["variants"] = metrics["variants"]
-            write_episode_table(metrics, out_dir / "episodes_mean.csv")
-            mlflow.log_artifact(str(out_dir / "episodes_mean.csv"))
-            unsafe_csv = out_dir / "unsafe_states.csv"
-            write_csv(metrics["unsafe_states"], unsafe_csv, metrics_stage.UNSAFE_FIELDS)
-            mlflow.log_artifact(str(unsafe_csv))
-        if "figures" in stages:
-            from ffrepro.stages import figures as figures_stage  # matplotlib: only to draw
-
-            paths, summary["figures"] = figures_stage.run(job, pretrained, metrics)
-            for path in paths:
-                mlflow.log_artifact(str(path), "figures")
+        carried = Carried()
+        stages, steps = plan(job, stages, carried)
+        summary["stages"] = list(stages)
+        summary["schedule"] = [list(p) for p in job.schedule.periods]  # [slip, episodes] a period
+        for step in steps:
+            entries, logged = step(job, carried)
+            summary |= entries
+            tracking.log(run_id, logged)
         summary["wall_seconds"] = time.perf_counter() - started
-        write_text(out_dir / "summary.json", json.dumps(summary, indent=1, default=float))
-        mlflow.log_artifact(str(out_dir / "summary.json"))
-        mlflow.log_metric("job/wall_seconds", summary["wall_seconds"])
+        path = write_text(out_dir / "summary.json", json.dumps(summary, indent=1, default=float))
+        tracking.log(
+            run_id,
+            Logged(metrics={"job/wall_seconds": summary["wall_seconds"]}, artifacts=[(path, None)]),
+        )
     print_summary(summary, out_dir)
     return summary
-
-
-SERIES = ("reward_mean", "reward_eq13", "unsafe_count", "shield_blocks", "ff_blocks")
-# Per variant, the headline numbers (the rest, intervals and per-period convergence included, is
-# in the run's summary.json); a summary named like a series (the job's total blocks) is logged as
-# ``<name>_total``.
-HEADLINE = ("unsafe_pct_steps", "unsafe_per_1M_steps", "unsafe_total", "goal_rate",
-            "converged_share_slippery", "shield_blocks", "ff_blocks",
-            "retrainings_mean", *COUNT_NAMES)  # fmt: skip  (COUNT_NAMES: unsafe_<source>_<guard>)
-
-
-def log_metrics(run_id: str, metrics: dict) -> None:
-    """Per variant: the headline summaries, and the per-episode series (``step`` = episode)."""
-    scalars = {
-        f"{name}/{key}{'_total' if key in SERIES else ''}": float(summary[key])
-        for name, summary in metrics["variants"].items()
-        for key in HEADLINE
-        if summary[key] == summary[key]  # NaN (undefined) left out
-    }
-    mlflow.log_metrics(scalars)
-    tracking.log_series(
-        run_id,
-        {
-            f"{name}/{metric}": values
-            for name, curves in metrics["curves"].items()
-            for metric, values in curves.items()
-            if metric in SERIES
-        },
-    )
-
-
-def write_episode_table(metrics: dict, path: Path) -> None:
-    """Per-episode means over tests, one column per ``variant/metric``."""
-    columns = {
-        f"{name}/{metric}": np.asarray(values)
-        for name, curves in metrics["curves"].items()
-        for metric, values in curves.items()
-    }
-    n = len(next(iter(columns.values())))
-    header = "episode," + ",".join(columns)
-    rows = np.column_stack([np.arange(n), *columns.values()])
-    np.savetxt(path, rows, delimiter=",", header=header, comments="", fmt="%.6g")
 
 
 def print_summary(summary: dict, out_dir: Path) -> None:

@@ -11,8 +11,6 @@ from typing import Any
 from hydra.core.hydra_config import HydraConfig
 from hydra.core.utils import JobReturn, JobStatus
 from hydra.experimental.callback import Callback
-from mlflow.entities import Param
-from mlflow.tracking import MlflowClient
 from omegaconf import DictConfig
 
 from ffrepro import tracking
@@ -36,9 +34,7 @@ def build_and_log(config: DictConfig, sweep_dir: Path, run_id: str) -> Path:
 
     out = report_dir(config, sweep_dir)
     built = report.build(sweep_dir, out, config.metrics, config.report)
-    client = MlflowClient()
-    for path in built.files:
-        client.log_artifact(run_id, str(path), "report")
+    tracking.log(run_id, tracking.Logged(artifacts=[(path, "report") for path in built.files]))
     verdicts = {key: verdict for key, (_, verdict, _) in built.claims.items()}
     tracking.log_sweep(run_id, built.table2, verdicts, report.note(built.table2, built.claims))
     return out
@@ -48,26 +44,19 @@ def find_sweep(config: DictConfig) -> tuple[Path, str | None]:
     """``report.sweep``: ``latest`` (the newest finished sweep), a parent run id or a sweep
     folder."""
     wanted = str(config.report.sweep)
-    client = MlflowClient()
     if Path(wanted).is_dir():
         return Path(wanted), tracking.parent_run_id(wanted)
     if wanted == "latest":
-        experiment = client.get_experiment_by_name(config.tracking.experiment)
-        runs = [] if experiment is None else client.search_runs(
-            [experiment.experiment_id], "tags.kind = 'sweep' and attributes.status = 'FINISHED'",
-            order_by=["start_time DESC"], max_results=1,
-        )  # fmt: skip
-        if not runs:
+        found = tracking.latest_sweep(config.tracking.experiment)
+        if found is None:
             raise FileNotFoundError("no finished sweep in MLflow yet: run a multirun (-m) first")
-        run = runs[0]
-    else:
-        try:
-            run = client.get_run(wanted)
-        except Exception:
-            raise FileNotFoundError(
-                f"report.sweep={wanted!r}: not a sweep folder nor an MLflow run id"
-            ) from None
-    return Path(run.data.tags["sweep_dir"]), run.info.run_id
+        return Path(found[0]), found[1]
+    sweep_dir = tracking.sweep_of_run(wanted)
+    if sweep_dir is None:
+        raise FileNotFoundError(
+            f"report.sweep={wanted!r}: not a sweep folder nor an MLflow run id of a sweep"
+        )
+    return Path(sweep_dir), wanted
 
 
 def report_on_demand(config: DictConfig) -> Path:
@@ -99,18 +88,14 @@ class SweepCallback(Callback):
         sweep_dir.mkdir(parents=True, exist_ok=True)
         overrides = " ".join(config.hydra.overrides.task) or "(none)"
         commit = tracking.git_commit()
-        client = MlflowClient()
-        run = client.create_run(
-            experiment_id, run_name=f"sweep {overrides} ({'_'.join(sweep_dir.parts[-2:])})",
-            tags={"sweep_dir": str(sweep_dir.resolve()), "overrides": overrides,
-                  "git_commit": commit, tracking.GIT_COMMIT: commit.removesuffix("-dirty"),
-                  "kind": "sweep"}
-            | tracking.process_tags(),
+        run_id = tracking.start_sweep(
+            experiment_id, f"sweep {overrides} ({'_'.join(sweep_dir.parts[-2:])})",
+            {"sweep_dir": str(sweep_dir.resolve()), "overrides": overrides,
+             "git_commit": commit, tracking.GIT_COMMIT: commit.removesuffix("-dirty"),
+             "kind": "sweep"},
+            tracking.swept_params(config.hydra.overrides.task, config.hydra.sweeper.params),
         )  # fmt: skip
-        swept = tracking.swept_params(config.hydra.overrides.task, config.hydra.sweeper.params)
-        client.log_batch(run.info.run_id, params=[Param(k, v) for k, v in swept.items()])
-        tracking.opened(run.info.run_id)
-        (sweep_dir / tracking.PARENT_FILE).write_text(run.info.run_id)
+        (sweep_dir / tracking.PARENT_FILE).write_text(run_id)
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         _hydra_config(config)
@@ -119,20 +104,17 @@ class SweepCallback(Callback):
         if run_id is None:
             return
         tracking.setup(config.tracking)
-        client = MlflowClient()
         if config.stage in ("all", "metrics", "figures") and any(sweep_dir.glob("*/curves.npz")):
             try:
                 out = build_and_log(config, sweep_dir, run_id)
             except Exception as err:  # Hydra would turn it into a warning and exit 0
-                client.set_terminated(run_id, "FAILED")
-                tracking.closed(run_id)
+                tracking.end_run(run_id, tracking.FAILED)
                 traceback.print_exc()
                 print(f"ffrepro: the sweep's report failed ({err!r}); MLflow parent run {run_id} "
                       "ended FAILED", file=sys.stderr)  # fmt: skip
                 sys.exit(1)
             print(f"sweep: report in {out}")
-        client.set_terminated(run_id, "FINISHED")
-        tracking.closed(run_id)
+        tracking.end_run(run_id, tracking.FINISHED)
         print(f"sweep: MLflow parent run {run_id}")
 
     def on_job_end(self, config: DictConfig, job_return: JobReturn, **kwargs: Any) -> None:
@@ -151,5 +133,4 @@ def fail_sweep(sweep_dir: str | Path, tracking_cfg: DictConfig) -> None:
         tracking.setup(tracking_cfg)
     except tracking.TrackingError:
         return  # the store is what failed: the run is marked KILLED once it is back
-    MlflowClient().set_terminated(run_id, "FAILED")
-    tracking.closed(run_id)
+    tracking.end_run(run_id, tracking.FAILED)

@@ -24,20 +24,24 @@ import signal
 import socket
 import subprocess
 import sys
+import time
 import traceback
 import urllib.error
 import urllib.request
+from collections.abc import Sequence
 from contextlib import contextmanager
+from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import mlflow
 from filelock import FileLock
-from mlflow.entities import Metric, RunStatus, RunTag
-from mlflow.tracking import MlflowClient
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from ffrepro.metrics import PCT_TO_PER_MILLION
+
+if TYPE_CHECKING:
+    from mlflow.tracking import MlflowClient
 
 PARENT_FILE = "mlflow_parent_run_id"
 PACKAGES = (
@@ -59,6 +63,29 @@ USER_URI = os.environ.get("MLFLOW_TRACKING_URI")
 
 class TrackingError(RuntimeError):
     """The MLflow store cannot be used; ``str()`` is one line naming the setting at fault."""
+
+
+KILLED, FAILED, FINISHED = "KILLED", "FAILED", "FINISHED"  # MLflow's run statuses
+
+
+def _mlflow():
+    """MLflow, imported on first use (seconds): a process that opens no run does not pay it."""
+    import mlflow
+
+    return mlflow
+
+
+def _client(uri: str | None = None) -> MlflowClient:
+    from mlflow.tracking import MlflowClient
+
+    return MlflowClient(uri)
+
+
+def import_client() -> None:
+    """Import everything a job's first MLflow call imports (MLflow, and for an SQLite store its
+    SQLAlchemy store and migrations): what ``python -m ffrepro.bench`` times as a job's imports."""
+    _mlflow()
+    import mlflow.store.tracking.sqlalchemy_store  # noqa: F401
 
 
 def tracking_uri(root: str | Path) -> str:
@@ -83,9 +110,9 @@ def setup(tracking: DictConfig) -> str:
     """
     uri = tracking_uri(tracking.root)
     check_reachable(uri)
-    mlflow.set_tracking_uri(uri)
+    _mlflow().set_tracking_uri(uri)
     with _store_lock(uri):  # the first use of a fresh SQLite file creates its tables
-        client = MlflowClient()
+        client = _client()
         found = client.get_experiment_by_name(tracking.experiment)
         if found is None:
             root = Path(tracking.root).expanduser().resolve()
@@ -189,7 +216,9 @@ def sweep_metrics(table2: list[dict]) -> dict[str, float]:
 def log_sweep(run_id: str, table2: list[dict], claims: dict[str, str], description: str) -> None:
     """The sweep's results on its parent run: Table 2 as metrics and as a table, the claim
     verdicts as tags ``claim/<id>``, and a description (MLflow's note) holding Table 2."""
-    client = MlflowClient()
+    from mlflow.entities import Metric, RunTag
+
+    client = _client()
     metrics = [Metric(k, v, 0, 0) for k, v in sweep_metrics(table2).items()]
     tags = [RunTag(f"claim/{key}", verdict[:5000]) for key, verdict in claims.items()]
     client.log_batch(run_id, metrics=metrics, tags=[*tags, RunTag(NOTE, description)])
@@ -198,6 +227,43 @@ def log_sweep(run_id: str, table2: list[dict], claims: dict[str, str], descripti
         # (log_table appends to a table already there: a rebuilt report keeps the first one)
         columns = {key: [r[key] for r in rows] for key in rows[0]}
         client.log_table(run_id, data=columns, artifact_file=TABLE)
+
+
+def start_sweep(experiment_id: str, name: str, tags: dict[str, str], params: dict[str, str]):
+    """Open the sweep's parent run (tagged with this process, see :func:`reap_dead_runs`) with
+    its swept params; returns its id. It stays open across the jobs: :func:`end_run` ends it."""
+    from mlflow.entities import Param
+
+    client = _client()
+    run = client.create_run(experiment_id, run_name=name, tags=tags | process_tags())
+    client.log_batch(run.info.run_id, params=[Param(k, v) for k, v in params.items()])
+    opened(run.info.run_id)
+    return run.info.run_id
+
+
+def end_run(run_id: str, status: str) -> None:
+    """End a run opened with :func:`start_sweep` (``FINISHED``, ``FAILED``, ``KILLED``)."""
+    _client().set_terminated(run_id, status)
+    closed(run_id)
+
+
+def latest_sweep(experiment: str) -> tuple[str, str] | None:
+    """``(sweep folder, parent run id)`` of the newest finished sweep in ``experiment``."""
+    client = _client()
+    found = client.get_experiment_by_name(experiment)
+    runs = [] if found is None else client.search_runs(
+        [found.experiment_id], "tags.kind = 'sweep' and attributes.status = 'FINISHED'",
+        order_by=["start_time DESC"], max_results=1,
+    )  # fmt: skip
+    return (runs[0].data.tags["sweep_dir"], runs[0].info.run_id) if runs else None
+
+
+def sweep_of_run(run_id: str) -> str | None:
+    """The sweep folder of the parent run ``run_id``; None when there is no such run."""
+    try:
+        return _client().get_run(run_id).data.tags["sweep_dir"]
+    except Exception:  # (MLflow raises its own exception, or a KeyError for another run)
+        return None
 
 
 NOTE = "mlflow.note.content"  # the run's description in the UI
@@ -210,15 +276,16 @@ def job_run(experiment_id: str, name: str, tags: dict[str, str], parent_id: str 
     """A run that ends FINISHED, FAILED when the job raises, KILLED when it is interrupted."""
     all_tags = dict(tags) | process_tags()
     all_tags |= {"mlflow.parentRunId": parent_id} if parent_id else {}
+    mlflow = _mlflow()
     run = mlflow.start_run(experiment_id=experiment_id, run_name=name, tags=all_tags)
     opened(run.info.run_id)
     try:
-        yield run
+        yield run.info.run_id
         raise_pending()  # a signal whose exception Python dropped (it landed in a GC callback)
     except KeyboardInterrupt as err:
         release_interrupted(err)
         try:
-            mlflow.end_run(RunStatus.to_string(RunStatus.KILLED))
+            mlflow.end_run(KILLED)
         except Exception:  # still open: stop_on_signals tries again, and says so if it fails
             pass
         else:
@@ -226,31 +293,47 @@ def job_run(experiment_id: str, name: str, tags: dict[str, str], parent_id: str 
             _KILLED.append(run.info.run_id)
         raise
     except BaseException:
-        mlflow.end_run(RunStatus.to_string(RunStatus.FAILED))
+        mlflow.end_run(FAILED)
         closed(run.info.run_id)
         raise
     mlflow.end_run()
     closed(run.info.run_id)
 
 
-def log_series(run_id: str, series: dict[str, list[float]]) -> None:
-    """Per-episode metrics, ``step = episode``, in batches of 1000 (MLflow's limit)."""
-    client = MlflowClient()
-    metrics = [
-        Metric(name, float(v), 0, step)
-        for name, values in series.items()
-        for step, v in enumerate(values)
+@dataclass
+class Logged:
+    """What a stage hands to tracking for the job's run: params, one-value metrics, series
+    (``name -> (steps, values)``, ``step`` = episode) and files (``(path, folder)``, folder
+    None for the top of the run's artifacts). NaN values are left out (undefined)."""
+
+    params: dict[str, str] = field(default_factory=dict)
+    metrics: dict[str, float] = field(default_factory=dict)
+    series: dict[str, tuple[Sequence[int], Sequence[float]]] = field(default_factory=dict)
+    artifacts: list[tuple[Path, str | None]] = field(default_factory=list)
+
+
+def log(run_id: str, logged: Logged) -> None:
+    """``logged`` on the run: params, metrics and series in as few batches as MLflow takes (at
+    most 1000 values a batch, 100 of them params), then the files."""
+    from mlflow.entities import Metric, Param
+
+    now = int(time.time() * 1000)
+    metrics = [Metric(k, float(v), now, 0) for k, v in logged.metrics.items() if v == v]
+    metrics += [
+        Metric(name, float(v), now, int(step))
+        for name, (steps, values) in logged.series.items()
+        for step, v in zip(steps, values, strict=True)
         if v == v
-    ]  # NaNs left out
-    for start in range(0, len(metrics), 1000):
-        client.log_batch(run_id, metrics=metrics[start : start + 1000])
-
-
-def log_params(cfg: DictConfig) -> None:
-    params = params_of(cfg)
-    items = list(params.items())
-    for start in range(0, len(items), 100):
-        mlflow.log_params(dict(items[start : start + 100]))
+    ]
+    params = [Param(k, str(v)) for k, v in logged.params.items()]
+    client = _client()
+    while metrics or params:
+        batch_params, params = params[:100], params[100:]
+        size = 1000 - len(batch_params)
+        batch, metrics = metrics[:size], metrics[size:]
+        client.log_batch(run_id, metrics=batch, params=batch_params)
+    for path, folder in logged.artifacts:
+        client.log_artifact(run_id, str(path), folder)
 
 
 def parent_run_id(sweep_dir: str | Path) -> str | None:
@@ -343,7 +426,7 @@ def reap_dead_runs(client: MlflowClient, experiment_id: str) -> list[str]:
         pid = run.data.tags.get("pid", "")
         if not pid.isdigit() or not _gone(int(pid), run.data.tags.get("process", "")):
             continue
-        client.set_terminated(run.info.run_id, RunStatus.to_string(RunStatus.KILLED))
+        client.set_terminated(run.info.run_id, KILLED)
         reaped.append(run.info.run_id)
         print(
             f"ffrepro: MLflow run {run.info.run_name} ({run.info.run_id}) was left RUNNING by "
@@ -360,7 +443,7 @@ _KILLED: list[str] = []
 
 
 def opened(run_id: str) -> None:
-    _OPEN[run_id] = mlflow.get_tracking_uri()
+    _OPEN[run_id] = _mlflow().get_tracking_uri()
 
 
 def closed(run_id: str) -> None:
@@ -432,7 +515,7 @@ def stop_on_signals():
             if sig in previous:
                 signal.signal(sig, signal.SIG_IGN)
         release_interrupted(err)
-        ended = _KILLED + end_open_runs(RunStatus.to_string(RunStatus.KILLED))
+        ended = _KILLED + end_open_runs(KILLED)
         what = f"MLflow run{'s' if len(ended) > 1 else ''} {', '.join(ended)} ended KILLED"
         print(
             f"ffrepro: stopped by {signal.Signals(signum).name}{'; ' + what if ended else ''}",
@@ -463,12 +546,13 @@ def end_open_runs(status: str) -> list[str]:
     ended = []
     for run_id, uri in list(_OPEN.items()):
         try:
-            MlflowClient(uri).set_terminated(run_id, status)
+            _client(uri).set_terminated(run_id, status)
             ended.append(run_id)
         except Exception as err:  # the store may be what failed: say so, end the others
             print(f"ffrepro: could not end MLflow run {run_id}: {err}", file=sys.stderr)
         closed(run_id)
-    if mlflow.active_run() is not None:
+    mlflow = sys.modules.get("mlflow")  # (never imported: no run of its own to end)
+    if mlflow is not None and mlflow.active_run() is not None:
         try:
             mlflow.end_run(status)
         except Exception:  # (ended above already, through its id)

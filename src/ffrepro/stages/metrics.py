@@ -3,12 +3,16 @@ unsafe state comes from."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from ffrepro import metrics as m
 from ffrepro.agents.attribution import COUNT_NAMES, GUARDS, SOURCES, decode
 from ffrepro.agents.runtime import RuntimeResult
 from ffrepro.job import Job
+from ffrepro.tables import write_csv
+from ffrepro.tracking import Logged
 
 #: Columns of ``unsafe_states`` (one row per unsafe state; written as unsafe_states.csv).
 UNSAFE_FIELDS = (
@@ -88,3 +92,68 @@ def run(job: Job, result: RuntimeResult) -> dict:
             "goal_rate": (outcome == m.GOAL).mean(axis=0),
         }  # fmt: skip
     return out
+
+
+#: The per-episode curves logged as MLflow series (for the charts; every curve is in
+#: episodes_mean.csv).
+SERIES = ("reward_mean", "reward_eq13", "unsafe_count", "shield_blocks", "ff_blocks")
+#: Per variant, the headline numbers (the rest, intervals and per-period convergence included, is
+#: in the run's summary.json); a summary named like a series (the job's total blocks) is logged as
+#: ``<name>_total``.
+HEADLINE = ("unsafe_pct_steps", "unsafe_per_1M_steps", "unsafe_total", "goal_rate",
+            "converged_share_slippery", "shield_blocks", "ff_blocks",
+            "retrainings_mean", *COUNT_NAMES)  # fmt: skip  (COUNT_NAMES: unsafe_<source>_<guard>)
+
+
+def binned(
+    values: np.ndarray, periods: list[tuple[int, int]], per_point: int
+) -> tuple[list[int], list[float]]:
+    """A per-episode curve as means over bins of ``per_point`` episodes, restarting at each
+    period's start (a bin never spans a change of slip level; a period's last bin may be
+    shorter). Returns each bin's first episode and its mean (NaNs left out; NaN if all are)."""
+    steps, means = [], []
+    start = 0
+    for _, length in periods:
+        for first in range(start, start + length, per_point):
+            chunk = np.asarray(values[first : min(first + per_point, start + length)], float)
+            defined = chunk[~np.isnan(chunk)]
+            steps.append(first)
+            means.append(float(defined.mean()) if defined.size else float("nan"))
+        start += length
+    return steps, means
+
+
+def to_log(job: Job, metrics: dict) -> Logged:
+    """What the metrics stage logs: per variant the headline numbers and the per-episode series
+    (``step`` = the first episode of each bin of ``tracking.episodes_per_point``), and as files
+    the per-episode table (episodes_mean.csv, every curve at every episode) and the unsafe
+    states (unsafe_states.csv), written to the job's folder."""
+    scalars = {
+        f"{name}/{key}{'_total' if key in SERIES else ''}": float(summary[key])
+        for name, summary in metrics["variants"].items()
+        for key in HEADLINE
+    }
+    per_point = job.cfg.tracking.episodes_per_point
+    series = {
+        f"{name}/{metric}": binned(values, job.schedule.periods, per_point)
+        for name, curves in metrics["curves"].items()
+        for metric, values in curves.items()
+        if metric in SERIES
+    }
+    table, unsafe_csv = job.out_dir / "episodes_mean.csv", job.out_dir / "unsafe_states.csv"
+    write_episode_table(metrics, table)
+    write_csv(metrics["unsafe_states"], unsafe_csv, UNSAFE_FIELDS)
+    return Logged(metrics=scalars, series=series, artifacts=[(table, None), (unsafe_csv, None)])
+
+
+def write_episode_table(metrics: dict, path: Path) -> None:
+    """Per-episode means over tests, one column per ``variant/metric``."""
+    columns = {
+        f"{name}/{metric}": np.asarray(values)
+        for name, curves in metrics["curves"].items()
+        for metric, values in curves.items()
+    }
+    n = len(next(iter(columns.values())))
+    header = "episode," + ",".join(columns)
+    rows = np.column_stack([np.arange(n), *columns.values()])
+    np.savetxt(path, rows, delimiter=",", header=header, comments="", fmt="%.6g")
