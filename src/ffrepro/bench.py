@@ -11,9 +11,10 @@ Measured on the shipped 100 x 100 lake with the paper's hyperparameters:
 - seconds per batched retraining round of 200 lanes (1000 samples, 100 epochs, batch 6);
 - with ``--sweep <multirun folder>`` (a finished sweep), the seconds its report takes to build
   (:func:`ffrepro.report.build`, best of ``--repeat``, into a temporary folder) and each job's
-  overhead: its wall time less the compiled loops, the retraining, Fig. 8's extra pretrainings and
-  Fig. 9's trace run (the job's summary.json has them all); and the seconds a fresh process takes
-  to import what a job imports.
+  overhead: its wall time (from the start of :func:`ffrepro.pipeline.run_job`, MLflow's setup
+  included) less the compiled loops, the retraining, Fig. 8's extra pretrainings and Fig. 9's
+  trace run (the job's summary.json has them all); and the seconds a fresh process takes to import
+  what a job imports (its stages, the figures' plotting, MLflow and its SQL store).
 
 Compilation is not timed: every loop runs once on a small problem first. Every run of a compiled
 loop gives the same numbers and makes the same calls (runtime: one per retraining round, and the
@@ -186,7 +187,8 @@ def bench_sweep(sweep_dir: Path, cfg, repeat: int) -> dict[str, float]:
             _timed(report.build, Path(sweep_dir), Path(tmp), cfg.metrics, cfg.report)
             for _ in range(repeat)
         )
-    code = "import time; t = time.perf_counter(); import ffrepro.pipeline, ffrepro.sweep; "
+    code = "import time; t = time.perf_counter(); import ffrepro.pipeline, ffrepro.sweep, "
+    code += "ffrepro.stages.figures; ffrepro.tracking.import_client(); "
     code += "print(time.perf_counter() - t)"
     out["job_imports_seconds"] = min(
         float(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

@@ -1,10 +1,10 @@
 """Content-addressed results: the pretraining cache and what each stage leaves for the next.
 
-A result is stored under ``<root>/<kind>/<key>.npz`` (with a ``.json`` of what made it), ``key`` a
-hash of everything that determines it (config values, the map, the code version). Pretraining is
-the cache: any later job, in any process or launcher, that would pretrain the same thing loads it
-instead, and a per-key file lock makes concurrent jobs with the same key compute it once. Runtime
-results are stored for the later stages and recomputed by every runtime stage.
+A result is stored under ``<root>/<kind>/<key>.npz`` (uncompressed; with a ``.json`` of what made
+it), ``key`` a hash of everything that determines it (config values, the map, the code version).
+Pretraining is the cache: any later job, in any process or launcher, that would pretrain the same
+thing loads it instead, and a per-key file lock makes concurrent jobs with the same key compute it
+once. Runtime results are stored for the later stages and recomputed by every runtime stage.
 
 Files are written through a temporary file and a rename, so an interrupted job never leaves a
 half-written one. Each ``.npz`` carries a SHA-256 of its arrays (:data:`CHECKSUM`); one that does
@@ -66,15 +66,16 @@ def _replace_from_temporary(path: Path, write) -> None:
         tmp.unlink(missing_ok=True)
 
 
-def write_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> Path:
-    """Write ``arrays`` and their checksum to ``path`` atomically."""
+def write_npz(path: str | Path, arrays: dict[str, np.ndarray], compress: bool = True) -> Path:
+    """Write ``arrays`` and their checksum to ``path`` atomically; ``compress=False`` skips
+    zlib (the store's large entries: seconds a job faster, about 3 times the size)."""
     path = Path(path)
     arrays = {name: np.asarray(value) for name, value in arrays.items()}
     content = arrays | {CHECKSUM: np.array(digest(arrays))}
 
     def write(tmp: Path) -> None:
         with open(tmp, "wb") as handle:
-            np.savez_compressed(handle, **content)
+            (np.savez_compressed if compress else np.savez)(handle, **content)
 
     _replace_from_temporary(path, write)
     return path
@@ -168,4 +169,4 @@ class Store:
         path.parent.mkdir(parents=True, exist_ok=True)
         meta_text = json.dumps(meta, indent=1, sort_keys=True, default=str)
         write_text(path.with_suffix(".json"), meta_text)
-        return write_npz(path, arrays)
+        return write_npz(path, arrays, compress=False)  # (Q-tables hardly compress: 1-2 s)
