@@ -13,6 +13,7 @@ import subprocess
 import sys
 import threading
 import time
+import zipfile
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -174,7 +175,7 @@ ARRAYS = {"q": np.arange(12.0).reshape(3, 4), "names": np.array(["q", "shielded"
 @pytest.mark.parametrize("how", ["truncate", "flip"])
 def test_a_damaged_entry_is_named_in_one_line_set_aside_and_reads_as_absent(tmp_path, how, capsys):
     store = Store(tmp_path)
-    big = {"q": np.random.default_rng(0).random((40, 50))}  # its middle is compressed data
+    big = {"q": np.random.default_rng(0).random((40, 50))}  # its middle is array data
     path = store.save("pretrain", "k", big, {"what": "test"})
     damage(path, how)
     assert store.load("pretrain", "k") is None
@@ -239,11 +240,22 @@ def test_an_interrupted_write_leaves_the_old_entry_and_no_temporary_file(tmp_pat
         handle.write(b"PK half a file")
         raise KeyboardInterrupt
 
+    monkeypatch.setattr(np, "savez", crash)  # (the store's entries are not compressed)
     monkeypatch.setattr(np, "savez_compressed", crash)
     with pytest.raises(KeyboardInterrupt):
         store.save("runtime", "k", {"q": np.zeros(3)}, {})
     assert sorted(p.name for p in (tmp_path / "runtime").iterdir()) == ["k.json", "k.npz"]
     assert np.array_equal(store.load("runtime", "k")["q"], ARRAYS["q"])
+
+
+def test_the_stores_entries_are_written_uncompressed_and_job_files_compressed(tmp_path):
+    """The store's Q-tables hardly compress and zlib took 1-2 s a job; small job files still do."""
+    entry = Store(tmp_path).save("runtime", "k", ARRAYS, {})
+    job_file = write_npz(tmp_path / "curves.npz", ARRAYS)
+    for path, kind in ((entry, zipfile.ZIP_STORED), (job_file, zipfile.ZIP_DEFLATED)):
+        with zipfile.ZipFile(path) as archive:
+            assert {info.compress_type for info in archive.infolist()} == {kind}, path.name
+    assert set(read_npz(entry)) == set(ARRAYS)
 
 
 LOCK_HOLDER = """
