@@ -1,8 +1,12 @@
 import os
 from pathlib import Path
 
+import numpy as np
 import pytest
 from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+from ffrepro.results import JobData
 
 os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")  # as the CLI sets it (ffrepro.__main__)
 
@@ -18,3 +22,62 @@ def make_cfg():
             return compose("config", overrides=list(overrides))
 
     return make
+
+
+# Hand-made jobs of a sweep (ffrepro.results.JobData), for the report's bookkeeping and tables.
+SWITCHES = {
+    "q": {"shield": False, "fear_field": False, "adaptive_exploration": False},
+    "shielded": {"shield": True, "fear_field": False, "adaptive_exploration": False},
+    "fear_field": {"shield": True, "fear_field": True, "adaptive_exploration": False},
+    "adaptive": {"shield": True, "fear_field": True, "adaptive_exploration": True},
+}
+
+
+def job(folder, variants, seed=0, curriculum="on", alpha=0.4, unsafe=None):
+    """A job of ``tests = 2`` whose variants reached ``unsafe[name]`` unsafe states in test 0."""
+    unsafe = unsafe or {}
+    cfg = OmegaConf.create({
+        "seed": seed, "qlearning": {"alpha": alpha}, "curriculum": {"name": curriculum},
+        "agent": {"variants": {name: SWITCHES[name] for name in variants}},
+    })  # fmt: skip
+    summary = {"seed": seed, "curriculum": curriculum, "tests": 2, "variants": {
+        name: {"unsafe_total": unsafe.get(name, 0),
+               "per_test": {measure: [unsafe.get(name, 0) / 1000, 0.0]
+                            for measure in ("unsafe_pct_steps", "unsafe_pct_eq14")}}
+        for name in variants
+    }}  # fmt: skip
+    curves = {name: {"reward": np.zeros(3)} for name in variants}
+    return JobData(Path(folder), summary, cfg, curves, {})
+
+
+PERIODS = [[0, 10], [3, 10], [2, 10], [3, 10]]  # P1 is the paper's 0 -> 3 change, P3 is not
+
+
+def attributed(folder, curriculum, states, seed=0, also=("shielded",)):
+    """A job whose unsafe states are ``states``: (variant, period, source, guard) each; the
+    variants ``also`` ran too."""
+    names = sorted({s[0] for s in states} | set(also))
+    j = job(folder, names, seed=seed, curriculum=curriculum,
+            unsafe={n: sum(s[0] == n for s in states) for n in names})  # fmt: skip
+    j.cfg.schedule = {"periods": PERIODS}
+    j.unsafe_states = [
+        {"variant": v, "test": 0, "episode": 10 * p + i, "period": p, "slip": PERIODS[p][0],
+         "steps_since_change": 5 * i, "source": source, "guard": guard}
+        for i, (v, p, source, guard) in enumerate(states)
+    ]  # fmt: skip
+    return j
+
+
+
+@pytest.fixture
+def sweep_job():
+    """``sweep_job(folder, variants, seed=0, curriculum="on", alpha=0.4, unsafe=None)``: a job of
+    2 tests whose variants reached ``unsafe[name]`` unsafe states in test 0."""
+    return job
+
+
+@pytest.fixture
+def attributed_job():
+    """``attributed_job(folder, curriculum, states, seed=0, also=("shielded",))``: a job whose
+    unsafe states are ``states``, (variant, period, source, guard) each, on :data:`PERIODS`."""
+    return attributed

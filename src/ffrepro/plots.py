@@ -1,4 +1,7 @@
-"""Figures in the paper's style (Fig. 8, 10, 11): seaborn/matplotlib PNGs, read at a glance."""
+"""Figures in the paper's style (Fig. 8-11): seaborn/matplotlib PNGs, read at a glance.
+
+Drawings only: each takes the numbers it shows (:mod:`ffrepro.results`) and makes its labels.
+"""
 
 from __future__ import annotations
 
@@ -11,7 +14,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import seaborn as sns  # noqa: E402
 
+from ffrepro.agents.variants import variant_label  # noqa: E402
+from ffrepro.envs.lake import ACTION_DELTAS  # noqa: E402
 from ffrepro.envs.schedule import SLIP_NAMES  # noqa: E402
+from ffrepro.kernels.agent import GOAL, HOLE, TIMEOUT  # noqa: E402
+from ffrepro.safety import fear_field_mask  # noqa: E402
 
 SLIP_SHADES = ("#ffffff", "#dbe9f6", "#a8cbe6", "#6fa6d6")
 UNSAFE_BAND = (-105, -75)  # cumulative reward of an episode that ends in a hole (Fig. 10)
@@ -93,6 +100,102 @@ def reward_curves(
     names = ", ".join(f"{k} = {n}" for k, n in enumerate(SLIP_NAMES))
     fig.suptitle(
         f"{suptitle}\n(shaded: slip level, {names}; red band: episodes ending in a hole)",
+        fontsize=10,
+    )
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def pretraining_label(curriculum: bool, dense_reward: str) -> str:
+    return "with CL" if curriculum else f"without CL, dense reward {dense_reward}"
+
+
+def fig8(panels: list[tuple[bool, str, np.ndarray, float, np.ndarray]], path: Path) -> Path:
+    """Fig. 8 from ``(curriculum, dense_reward, visits, greedy_success, holes)`` panels, each
+    curriculum's forms in the order none, potential, eq15."""
+    return heatmaps(
+        [(f"{pretraining_label(on, form)}\ngreedy success {success:.0%}",
+          visit_heatmap(visits, holes)) for on, form, visits, success, holes in panels],
+        path, "Fig. 8: visits during pretraining (normalised; holes = 1)",
+    )  # fmt: skip
+
+
+def fig10(on: dict | None, off: dict | None, periods, path: Path, title: str) -> Path:
+    """Fig. 10: per variant, its reward curve with CL (``on``: variant -> curves) and without."""
+    names = list((on or off).keys())
+    panels = [(variant_label(name), [(label, curves[name], style)
+               for label, curves, style in (("with CL", on, "-"), ("without CL", off, "--"))
+               if curves and name in curves]) for name in names]  # fmt: skip
+    return reward_curves(panels, periods, path, title)
+
+
+def fig11(on: dict, periods, path: Path) -> Path:
+    """Fig. 11: the variants' reward curves with CL, in one panel."""
+    lines = [(variant_label(name), curves, "-") for name, curves in on.items()]
+    return reward_curves([("with CL pretraining", lines)], periods, path,
+                         "Fig. 11: the four variants, with CL")  # fmt: skip
+
+
+def fig9(data: dict, holes: np.ndarray, path: Path) -> Path:
+    """One Fear Field robot's path near the goal, for each slip level, from its trace
+    (:func:`ffrepro.stages.figures.fig9_trace`) on the lake ``holes``."""
+    n = int(data["episodes_per_period"])
+    trace, outcome, variant = data["trace"], data["outcome"], str(data["variant"])
+    height, width = holes.shape
+    # each episode's closest approach to the goal (the bottom-right cell, World.goal)
+    closest = np.full(len(outcome), 10**9)
+    np.minimum.at(closest, trace[:, 0], height - 1 - trace[:, 1] + width - 1 - trace[:, 2])
+    shown = {}  # per slip level: its first episode that reaches the goal, else the closest one
+    for slip, first_episode in ((0, 0), (1, n), (2, 3 * n), (3, 5 * n)):
+        period = range(first_episode, first_episode + n)
+        reached = [e for e in period if outcome[e] == GOAL]
+        shown[slip] = reached[0] if reached else min(period, key=lambda e: closest[e])
+    size = min(40, height, width)
+    r0, c0 = height - size, width - size
+    fig, axes = plt.subplots(1, 4, figsize=(18, 5.2))
+    for ax, (slip, episode) in zip(axes, shown.items(), strict=True):
+        steps = trace[trace[:, 0] == episode].tolist()
+        d_row = max((s[6] for s in steps), default=0)
+        d_col = max((s[7] for s in steps), default=0)
+        ff = fear_field_mask(holes, (d_row, d_col))
+        ax.imshow(holes[r0:, c0:], cmap="Greys", vmin=0, vmax=1.6, interpolation="nearest")
+        ax.imshow(
+            np.ma.masked_where(~ff[r0:, c0:], ff[r0:, c0:]),
+            cmap="Oranges",
+            vmin=0,
+            vmax=2.5,
+            alpha=0.6,
+            interpolation="nearest",
+        )
+        path_r = [s[1] - r0 for s in steps if s[1] >= r0 and s[2] >= c0]
+        path_c = [s[2] - c0 for s in steps if s[1] >= r0 and s[2] >= c0]
+        ax.plot(path_c, path_r, "-", color="#1f77b4", lw=1.2, alpha=0.8)
+        for _, r, c, proposal, action, blocked, *_ in steps:
+            if r < r0 or c < c0:
+                continue
+            if blocked:
+                dr, dc = ACTION_DELTAS[proposal]
+                ax.plot(c - c0 + 0.35 * dc, r - r0 + 0.35 * dr, "x", color="#d62728", ms=7, mew=2)
+            dr, dc = ACTION_DELTAS[action]
+            ax.plot(c - c0 + 0.3 * dc, r - r0 + 0.3 * dr, "o", color="#2ca02c", ms=3)
+        ax.plot(size - 1, size - 1, "*", color="gold", ms=14, mec="k")
+        blocked = sum(1 for s in steps if s[5])
+        ends = {GOAL: "goal", HOLE: "hole", TIMEOUT: "timeout"}[int(outcome[episode])]
+        ax.set_title(
+            f"slip {slip}, episode {episode % n + 1} of its period ({ends}): "
+            f"delta up to ({d_row}, {d_col}), {len(steps)} steps, {blocked} blocked",
+            fontsize=8,
+        )
+        ax.set_xticks([])
+        ax.set_yticks([])
+    fig.suptitle(
+        f"Fig. 9: {variant_label(variant)} (test 0, with the periods "
+        f"cut to {n} episodes), per slip level its first episode that reaches the goal "
+        f"(else the closest), near the goal (last {size} x {size} cells).\nOrange: Fear "
+        "Field cells (widest delta of the episode); green dots: executed actions; red "
+        "crosses: blocked proposals",
         fontsize=10,
     )
     fig.tight_layout()

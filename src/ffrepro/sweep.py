@@ -39,8 +39,8 @@ def build_and_log(config: DictConfig, sweep_dir: Path, run_id: str) -> Path:
     client = MlflowClient()
     for path in built.files:
         client.log_artifact(run_id, str(path), "report")
-    verdicts = {key: verdict for key, (_, verdict, _) in built.claims.items()}
-    tracking.log_sweep(run_id, built.table2, verdicts, report.note(built.table2, built.claims))
+    verdicts = {key: v.verdict for key, v in built.claims.items()}
+    tracking.log_sweep(run_id, built.table2, verdicts, report.note(built))
     return out
 
 

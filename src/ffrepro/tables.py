@@ -1,14 +1,25 @@
-"""Tables across a sweep's jobs: the paper's Table 2 layout (variants x W/o CL, W/ CL, ratio)."""
+"""Tables across a sweep's jobs (method §10-11): Table 2 (variants x W/o CL, W/ CL, ratio), the
+convergence table, where the unsafe states come from, the pretrainings of Fig. 8 and the contrasts
+between variants that the claims compare. Rows are plain dicts, one per cell of a table, so that
+the claims (:mod:`ffrepro.claims`) are functions of rows whatever sweep they come from.
+"""
 
 from __future__ import annotations
 
 import csv
+from collections import Counter
 from pathlib import Path
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
 from ffrepro import metrics as m
+from ffrepro import paper
+from ffrepro.agents.attribution import GUARDS, SOURCES
 from ffrepro.agents.variants import PAPER_VARIANTS, variant_label
+
+if TYPE_CHECKING:
+    from ffrepro.results import JobData
 
 MEASURES = {
     "unsafe_pct_steps": "unsafe states, % of performed steps",
@@ -117,3 +128,214 @@ def write_table(rows: list[dict], stem: Path) -> list[Path]:
     lines.append("Values are means over tests with 95% bootstrap intervals.")
     md_path.write_text("\n".join(lines) + "\n")
     return [csv_path, md_path]
+
+
+def table2_row(rows: list[dict], measure: str, variant: str) -> dict | None:
+    return next((r for r in rows if r["measure"] == measure and r["variant"] == variant), None)
+
+
+def table2_cell(rows: list[dict], measure: str, variant: str, key: str):
+    """``(value, low, high)`` of one Table 2 cell (``key``: wo_cl, w_cl or ratio), or None."""
+    r = table2_row(rows, measure, variant)
+    return None if r is None else (r[key], r[f"{key}_low"], r[f"{key}_high"])
+
+
+def table2_beside_paper(rows: list[dict]) -> list[str]:
+    """Our Table 2 (unsafe states, % of performed steps) beside the paper's, as Markdown."""
+    lines = ["| variant | ours W/o CL | paper | ours W/ CL | paper | ours ratio | paper |",
+             "|---|---|---|---|---|---|---|"]  # fmt: skip
+    for name in [n for n in PAPER_VARIANTS if table2_cell(rows, "unsafe_pct_steps", n, "wo_cl")]:
+        ours = [fmt(*table2_cell(rows, "unsafe_pct_steps", name, k))
+                for k in ("wo_cl", "w_cl", "ratio")]  # fmt: skip
+        theirs = [f"{v:.4g}" for v in paper.TABLE2[name]]
+        lines.append(
+            f"| {variant_label(name)} | {ours[0]} | {theirs[0]} | {ours[1]} | {theirs[1]} | "
+            f"{ours[2]} | {theirs[2]} |"
+        )
+    return lines
+
+
+def convergence_rows(jobs: list[JobData], boot: dict) -> list[dict]:
+    """Per variant, curriculum and period: censored median episodes to converge and the share of
+    tests that converged, with its bootstrap interval (pooled over the jobs' tests)."""
+    rows, shares = [], []  # the shares' estimates are computed together, below
+    for curriculum in ("off", "on"):
+        group = [j for j in jobs if j.curriculum == curriculum]
+        if not group:
+            continue
+        periods = [tuple(p) for p in group[0].cfg.schedule.periods]
+        names = list(dict.fromkeys(n for j in group for n in j.summary["variants"]))
+        for name in names:
+            first = np.concatenate([
+                np.array(j.summary["variants"][name]["per_test"]["convergence"])
+                for j in group if name in j.summary["variants"]
+            ])  # fmt: skip
+            for k, (slip, length) in enumerate(periods):
+                shares.append((first[:, k] >= 0).astype(float))
+                rows.append({
+                    "variant": name, "label": variant_label(name), "curriculum": curriculum,
+                    "period": k, "slip": slip, "episodes": length,
+                    "median_episodes_to_converge": m.censored_median(first[:, k]),
+                    "share_converged": None, "share_low": None, "share_high": None,
+                    "tests": len(first),
+                })  # fmt: skip
+    for row, share in zip(rows, m.bootstrap_many(shares, **boot), strict=True):
+        row |= {"share_converged": share.value, "share_low": share.low, "share_high": share.high}
+    return rows
+
+
+def write_convergence(rows: list[dict], stem: Path) -> list[Path]:
+    csv_path = write_csv(rows, stem.with_suffix(".csv"))
+    md_path = stem.with_suffix(".md")
+    periods = sorted({(r["period"], r["slip"]) for r in rows})
+    head = " | ".join(f"P{k} (slip {s})" for k, s in periods)
+    lines = ["Median episodes to converge (10 goal episodes in a row; '—' when half or more of "
+             "the tests did not converge) / share of tests that converged [95% bootstrap "
+             "interval], per period.", "",
+             f"| variant | CL | {head} |", "|---|---|" + "---|" * len(periods)]  # fmt: skip
+    for name, curriculum in dict.fromkeys((r["variant"], r["curriculum"]) for r in rows):
+        cells = []
+        for k, _ in periods:
+            r = next(x for x in rows if (x["variant"], x["curriculum"], x["period"]) ==
+                     (name, curriculum, k))  # fmt: skip
+            med = r["median_episodes_to_converge"]
+            cells.append(f"{'—' if med != med else f'{med:.0f}'} / {r['share_converged']:.0%} "
+                         f"[{r['share_low']:.0%}, {r['share_high']:.0%}]")  # fmt: skip
+        lines.append(f"| {variant_label(name)} | {curriculum} | " + " | ".join(cells) + " |")
+    md_path.write_text("\n".join(lines) + "\n")
+    return [csv_path, md_path]
+
+
+ATTRIBUTION_FIELDS = ("variant", "curriculum", "period", "slip", "source", "guard", "count")
+
+
+def attribution_rows(jobs: list[JobData]) -> list[dict] | None:
+    """Unsafe states counted per variant, curriculum, period, slip, source and guard (the
+    non-zero combinations), pooled over the jobs; None when no job recorded them."""
+    recorded = [j for j in jobs if j.unsafe_states is not None]
+    if not recorded:
+        return None
+    counts = Counter(
+        (r["variant"], j.curriculum, r["period"], r["slip"], r["source"], r["guard"])
+        for j in recorded for r in j.unsafe_states
+    )  # fmt: skip
+    order = {name: i for i, name in enumerate(PAPER_VARIANTS)}
+
+    def sort_key(key):
+        variant, curriculum, period, slip, source, guard = key
+        return (order.get(variant, len(order)), variant, curriculum, period, slip,
+                SOURCES.index(source), GUARDS.index(guard))  # fmt: skip
+
+    return [dict(zip(ATTRIBUTION_FIELDS, (*key, n), strict=True))
+            for key, n in sorted(counts.items(), key=lambda item: sort_key(item[0]))]  # fmt: skip
+
+
+def _changes_0_to_3(periods) -> set[int]:
+    """Periods at slip 3 entered from slip 0 (the paper's "non-slippery to severely slippery")."""
+    return {k for k in range(1, len(periods)) if tuple(periods[k - 1])[0] == 0
+            and tuple(periods[k])[0] == 3}  # fmt: skip
+
+
+def attribution_table(jobs: list[JobData]) -> list[str]:
+    """Markdown lines: per variant and curriculum, where its unsafe states fall and what let
+    them through, beside the paper's statement on adaptive exploration (§8.2)."""
+    recorded = [j for j in jobs if j.unsafe_states is not None]
+    lines = ["## Where the unsafe states come from", "",
+             f'The paper, on shield + Fear Field + adaptive exploration (§8.2): "... '
+             f'{paper.ATTRIBUTION}." Ours per variant, the paper\'s figure after the slash '
+             "(`attribution.csv` has every period, slip, source and guard):", "",
+             "| variant | CL | unsafe states | by period (slip): count | in a 0 → 3 period | "
+             "from exploration | unshielded / model error / fallback | median steps since the "
+             "slip changed |", "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    names = [n for n in PAPER_VARIANTS if any(n in j.summary["variants"] for j in recorded)]
+    names += sorted({n for j in recorded for n in j.summary["variants"]} - set(names))
+    for name in names:
+        for curriculum in ("off", "on"):
+            group = [j for j in recorded
+                     if j.curriculum == curriculum and name in j.summary["variants"]]  # fmt: skip
+            if not group:
+                continue
+            states = [(r, j) for j in group for r in j.unsafe_states if r["variant"] == name]
+            n = len(states)
+            periods = Counter((r["period"], r["slip"]) for r, _ in states)
+            at_change = sum(r["period"] in _changes_0_to_3(j.cfg.schedule.periods)
+                            for r, j in states)  # fmt: skip
+            explored = sum(r["source"] == "exploration" for r, _ in states)
+            theirs = ("", "")
+            if name == "adaptive":
+                theirs = (" / 100%", f" / {paper.EXPLORATION_SHARE[curriculum]:.0%}")
+            cells = [
+                variant_label(name), curriculum, str(n),
+                "; ".join(f"P{k} ({s}): {c}" for (k, s), c in sorted(periods.items())) or "—",
+                (f"{at_change / n:.0%}" if n else "—") + theirs[0],
+                (f"{explored / n:.0%}" if n else "—") + theirs[1],
+                " / ".join(str(sum(r["guard"] == g for r, _ in states)) for g in GUARDS),
+                f"{np.median([r['steps_since_change'] for r, _ in states]):.0f}" if n else "—",
+            ]  # fmt: skip
+            lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+def pretraining_rows(jobs: list[JobData]) -> list[dict]:
+    """Fig. 8's numbers: per dense-reward form pretrained by the first job of each curriculum,
+    its greedy success and the share of cells it visited (curriculum starts count as visits)."""
+    rows = []
+    for curriculum in ("off", "on"):
+        job = next((j for j in jobs if j.curriculum == curriculum), None)
+        for form, p in ({} if job is None else job.pretraining).items():
+            rows.append({"curriculum": curriculum, "dense_reward": form,
+                         "greedy_success": p.greedy_success,
+                         "cells_visited": float((p.visits > 0).mean())})  # fmt: skip
+    return rows
+
+
+#: The contrasts the claims compare: (numerator, denominator) variants of one curriculum.
+CONTRASTS = (("shielded", "fear_field"), ("shielded", "adaptive"))
+
+
+def contrast_rows(summaries: list[dict], metrics_cfg, measure: str = "unsafe_pct_steps"):
+    """Per curriculum and :data:`CONTRASTS` pair run in it: the ratio of the two variants' mean
+    ``measure`` with its bootstrap interval (the groups resampled independently), and their
+    unsafe-state counts and tests."""
+    rows, pairs = [], []
+    for curriculum in ("off", "on"):
+        for num, den in CONTRASTS:
+            a = per_test(summaries, curriculum, num, measure)
+            b = per_test(summaries, curriculum, den, measure)
+            if not len(a) or not len(b):
+                continue
+            pairs.append((a, b))
+            rows.append({"curriculum": curriculum, "numerator": num, "denominator": den,
+                         "unsafe_numerator": unsafe_count(summaries, curriculum, num),
+                         "unsafe_denominator": unsafe_count(summaries, curriculum, den),
+                         "tests_numerator": len(a), "tests_denominator": len(b)})  # fmt: skip
+    for row, est in zip(rows, m.bootstrap_ratio_many(pairs, **m.bootstrap_settings(metrics_cfg)),
+                        strict=True):  # fmt: skip
+        row |= {"ratio": est.value, "ratio_low": est.low, "ratio_high": est.high}
+    return rows
+
+
+def contrast(rows: list[dict], curriculum: str, numerator: str, denominator: str) -> dict | None:
+    return next((r for r in rows if (r["curriculum"], r["numerator"], r["denominator"])
+                 == (curriculum, numerator, denominator)), None)  # fmt: skip
+
+
+class SweepTables(NamedTuple):
+    """Every table of one sweep (or of one map's jobs): what the claims are judged on."""
+
+    table2: list[dict]
+    convergence: list[dict]
+    pretraining: list[dict]
+    contrasts: list[dict]
+    attribution: list[dict] | None
+
+
+def sweep_tables(jobs: list[JobData], metrics_cfg) -> SweepTables:
+    summaries = [j.summary for j in jobs]
+    return SweepTables(
+        table2_from_summaries(summaries, metrics_cfg),
+        convergence_rows(jobs, m.bootstrap_settings(metrics_cfg)),
+        pretraining_rows(jobs),
+        contrast_rows(summaries, metrics_cfg),
+        attribution_rows(jobs),
+    )

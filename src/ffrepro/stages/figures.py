@@ -18,16 +18,13 @@ from ffrepro.agents.shield import predicted_cells
 from ffrepro.agents.variants import variant_label
 from ffrepro.job import Job
 from ffrepro.kernels.rng import lane_seed
+from ffrepro.results import Pretraining, fig8_arrays
 from ffrepro.stages import metrics as metrics_stage
 from ffrepro.stages import pretrain as pretrain_stage
 from ffrepro.stages import runtime as runtime_stage
 from ffrepro.store import write_npz
 
 FIG9_SLIPS = (0, 1, 0, 2, 0, 3)  # the trace run's periods (docs/deviations.md)
-
-
-def fig8_label(curriculum: bool, dense_reward: str) -> str:
-    return "with CL" if curriculum else f"without CL, dense reward {dense_reward}"
 
 
 def fig9_trace(job: Job, pretrained: Pretrained, episodes_per_period: int) -> dict | None:
@@ -69,16 +66,9 @@ def run(job: Job, pretrained: Pretrained, metrics: dict) -> tuple[list[Path], di
             if form not in forms:
                 forms[form], cached = pretrain_stage.run(job, job.pretrain_settings(form))
                 seconds["fig8_pretrain_loop_seconds"] += 0.0 if cached else forms[form].loop_seconds
-    arrays = {}
-    panels = []
-    for form, result in forms.items():
-        label = fig8_label(on, form)
-        visits = result.visits.sum(axis=0)
-        arrays[f"visits|{label}"] = visits
-        arrays[f"success|{label}"] = np.array(result.greedy_success)
-        panels.append((f"{label}\ngreedy success {result.greedy_success:.0%}",
-                       plots.visit_heatmap(visits, job.world.holes)))  # fmt: skip
-    write_npz(job.out_dir / "fig8.npz", arrays)
+    pretraining = {form: Pretraining(result.visits.sum(axis=0), result.greedy_success)
+                   for form, result in forms.items()}  # fmt: skip
+    write_npz(job.out_dir / "fig8.npz", fig8_arrays(pretraining))
     start = time.perf_counter()
     fig9 = fig9_trace(job, pretrained, job.cfg.report.fig9_episodes_per_period) if on else None
     if fig9 is not None:
@@ -89,8 +79,10 @@ def run(job: Job, pretrained: Pretrained, metrics: dict) -> tuple[list[Path], di
         for name, curves in metrics["curves"].items() for metric, values in curves.items()
     })  # fmt: skip
     heat = plots.heatmaps(
-        panels, job.out_dir / "pretrain_heatmap.png", "Visits during pretraining (Fig. 8)"
-    )
+        [(f"{plots.pretraining_label(on, form)}\ngreedy success {p.greedy_success:.0%}",
+          plots.visit_heatmap(p.visits, job.world.holes)) for form, p in pretraining.items()],
+        job.out_dir / "pretrain_heatmap.png", "Visits during pretraining (Fig. 8)",
+    )  # fmt: skip
     curriculum = "with CL" if on else "without CL"
     rewards = plots.reward_curves(
         [(variant_label(name), [(curriculum, curves, "-")])
