@@ -35,8 +35,8 @@ def build_and_log(config: DictConfig, sweep_dir: Path, run_id: str) -> Path:
     out = report_dir(config, sweep_dir)
     built = report.build(sweep_dir, out, config.metrics, config.report)
     tracking.log(run_id, tracking.Logged(artifacts=[(path, "report") for path in built.files]))
-    verdicts = {key: verdict for key, (_, verdict, _) in built.claims.items()}
-    tracking.log_sweep(run_id, built.table2, verdicts, report.note(built.table2, built.claims))
+    verdicts = {key: v.verdict for key, v in built.claims.items()}
+    tracking.log_sweep(run_id, built.table2, verdicts, report.note(built))
     return out
 
 
