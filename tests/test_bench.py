@@ -36,12 +36,13 @@ def test_a_jobs_overhead_is_its_wall_time_less_what_its_summary_times(tmp_path):
         "0": ({"curriculum": "on", "wall_seconds": 30.0,
                "pretrain": {"cached": False, "loop_seconds": 4.0},
                "runtime": {"loop_seconds": 2.0, "retraining_seconds": 3.5},
-               "figures": {"fig8_pretrain_loop_seconds": 0.0, "fig9_trace_seconds": 6.0}},
+               "figures": {"fig8_pretrain_seconds": 0.0, "fig9_trace_seconds": 6.0},
+               "step_seconds": {"setup": 0.5, "logging": 1.5}},
               30.0 - 4.0 - 2.0 - 3.5 - 6.0),
         "1": ({"curriculum": "off", "wall_seconds": 20.0,  # pretraining from the cache: not spent
                "pretrain": {"cached": True, "loop_seconds": 4.0},
                "runtime": {"loop_seconds": 2.0, "retraining_seconds": 3.0},
-               "figures": {"fig8_pretrain_loop_seconds": 7.0, "fig9_trace_seconds": 0.0}},
+               "figures": {"fig8_pretrain_seconds": 7.0, "fig9_trace_seconds": 0.0}},
               20.0 - 2.0 - 3.0 - 7.0),
     }  # fmt: skip
     for folder, (summary, _) in runs.items():
@@ -51,3 +52,5 @@ def test_a_jobs_overhead_is_its_wall_time_less_what_its_summary_times(tmp_path):
     assert out["job0_cl_on_overhead_seconds"] == pytest.approx(runs["0"][1])
     assert out["job1_cl_off_overhead_seconds"] == pytest.approx(runs["1"][1])
     assert out["job1_cl_off_wall_seconds"] == 20.0
+    assert out["job0_cl_on_logging_seconds"] == 1.5  # MLflow's part, where the job timed it
+    assert "job1_cl_off_logging_seconds" not in out

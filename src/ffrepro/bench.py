@@ -172,6 +172,8 @@ def job_overheads(sweep_dir: Path) -> dict[str, float]:
         name = f"job{path.parent.name}_cl_{s['curriculum']}"
         out[f"{name}_wall_seconds"] = s["wall_seconds"]
         out[f"{name}_overhead_seconds"] = s["wall_seconds"] - timed
+        if "step_seconds" in s:  # (jobs since the steps were timed)
+            out[f"{name}_logging_seconds"] = s["step_seconds"]["logging"]
     return out
 
 

@@ -157,10 +157,16 @@ def run_job(cfg: DictConfig) -> dict:
         stages, steps = plan(job, stages, carried)
         summary["stages"] = list(stages)
         summary["schedule"] = [list(p) for p in job.schedule.periods]  # [slip, episodes] a period
+        seconds = {"logging": 0.0}  # each step's wall time, and MLflow's part of the job's
         for step in steps:
+            start = time.perf_counter()
             entries, logged = step(job, carried)
             summary |= entries
+            logging = time.perf_counter()
             tracking.log(run_id, logged)
+            seconds[step.__name__.removesuffix("_step")] = logging - start
+            seconds["logging"] += time.perf_counter() - logging
+        summary["step_seconds"] = seconds
         summary["wall_seconds"] = time.perf_counter() - started
         path = write_text(out_dir / "summary.json", json.dumps(summary, indent=1, default=float))
         tracking.log(

@@ -56,16 +56,17 @@ def fig9_trace(job: Job, pretrained: Pretrained, episodes_per_period: int) -> di
 
 
 def run(job: Job, pretrained: Pretrained, metrics: dict) -> tuple[list[Path], dict[str, float]]:
-    """The job's figures, and the seconds spent in Fig. 8's extra pretraining loops (those not
-    from the cache) and in Fig. 9's trace run."""
+    """The job's figures, and the seconds spent in Fig. 8's extra pretrainings (those not from
+    the cache: loop, model fit, store) and in Fig. 9's trace run."""
     on = bool(job.cfg.curriculum.enabled)
     forms = {job.cfg.curriculum.dense_reward: pretrained}
-    seconds = {"fig8_pretrain_loop_seconds": 0.0, "fig9_trace_seconds": 0.0}
+    seconds = {"fig8_pretrain_seconds": 0.0, "fig9_trace_seconds": 0.0}
     if not on:
         for form in job.cfg.report.fig8_forms:
             if form not in forms:
+                start = time.perf_counter()
                 forms[form], cached = pretrain_stage.run(job, job.pretrain_settings(form))
-                seconds["fig8_pretrain_loop_seconds"] += 0.0 if cached else forms[form].loop_seconds
+                seconds["fig8_pretrain_seconds"] += 0.0 if cached else time.perf_counter() - start
     pretraining = {form: Pretraining(result.visits.sum(axis=0), result.greedy_success)
                    for form, result in forms.items()}  # fmt: skip
     write_npz(job.out_dir / "fig8.npz", fig8_arrays(pretraining))
