@@ -219,5 +219,6 @@ def curve(
     np.add.at(weights, (np.arange(resamples)[:, None], idx), 1.0)  # draws of each test
     means = weights @ values / n  # (resamples, episodes)
     tail = 100 * (1 - confidence) / 2
-    low, high = np.percentile(means, [tail, 100 - tail], axis=0)
+    by_episode = np.ascontiguousarray(means.T)  # (the same order statistics, selected faster)
+    low, high = np.percentile(by_episode, [tail, 100 - tail], axis=-1)
     return values.mean(axis=0), low, high
