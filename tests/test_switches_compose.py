@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from hydra import compose, initialize_config_dir
 
-from ffrepro.agents.runtime import RuntimeResult
-from ffrepro.job import Job
+from ffrepro.context import JobContext
+from ffrepro.drivers.runtime import RuntimeResult
 from ffrepro.kernels import agent as kernel
 from ffrepro.stages import metrics as metrics_stage
 
@@ -33,7 +33,7 @@ SWEEP = {
 def job_of(*overrides):
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
         cfg = compose("config", overrides=["paths.store=/nonexistent", *overrides])
-    return Job(cfg, None)
+    return JobContext(cfg, None)
 
 
 @pytest.mark.parametrize("override", list(SWEEP))

@@ -16,7 +16,7 @@ ENV_ID = "ffrepro/TimeVariantFrozenLake-v0"
 CONF_DIR = str(Path(__file__).resolve().parent / "conf")
 
 
-MODEL_CODE = ("envs", "agents", "kernels", "world.py")  # what results depend on
+MODEL_CODE = ("envs", "agents", "kernels", "drivers", "rng.py")  # what results depend on
 
 
 def source_hash(parts: tuple[str, ...] = MODEL_CODE) -> str:
@@ -33,8 +33,8 @@ def source_hash(parts: tuple[str, ...] = MODEL_CODE) -> str:
 def use_versioned_numba_cache() -> None:
     """Numba checks only a cached function's own file, not the functions it calls in other
     modules, so an edit to a rule would leave stale machine code behind: ffrepro's compiled code is
-    cached in one folder per code version. Called by the packages that compile (agents, kernels)
-    before they define anything; it sets Numba's own setting, not the environment, and leaves a
+    cached in one folder per code version. Called by the parts that compile (envs, agents, kernels,
+    rng) before they define anything; it sets Numba's own setting, not the environment, and leaves a
     user's NUMBA_CACHE_DIR alone."""
     if "NUMBA_CACHE_DIR" not in os.environ:
         import numba

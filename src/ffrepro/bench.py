@@ -44,17 +44,17 @@ from hydra import compose, initialize_config_dir
 import ffrepro
 from ffrepro.agents.curriculum import task_starts
 from ffrepro.agents.dynamics_model import benchmark_retraining
-from ffrepro.agents.pretraining import PRETRAIN_STREAM, RUNTIME_STREAM, PretrainSettings, pretrain
-from ffrepro.agents.runtime import adapt
 from ffrepro.agents.shield import predicted_cells
 from ffrepro.agents.variants import variants_from_config
+from ffrepro.drivers.pretraining import PRETRAIN_STREAM, RUNTIME_STREAM, PretrainSettings, pretrain
+from ffrepro.drivers.runtime import adapt
 from ffrepro.envs.lake import dense_reward_table
 from ffrepro.envs.maps import load_map
+from ffrepro.envs.world import build_world
 from ffrepro.kernels.agent import Params
 from ffrepro.kernels.lake import random_walk
-from ffrepro.kernels.rng import lane_seed, seed_lanes
 from ffrepro.reference import pretrain_lane, run_robot
-from ffrepro.world import build_world
+from ffrepro.rng import lane_seed, seed_lanes
 
 
 def _timed(fn, *args) -> float:

@@ -19,8 +19,8 @@ from omegaconf import DictConfig, OmegaConf
 
 from ffrepro import source_hash, tracking
 from ffrepro.agents.attribution import COUNT_NAMES
+from ffrepro.context import JobContext
 from ffrepro.envs.maps import map_hash, map_text
-from ffrepro.job import Job
 from ffrepro.stages import metrics as metrics_stage
 from ffrepro.stages import pretrain as pretrain_stage
 from ffrepro.stages import runtime as runtime_stage
@@ -34,7 +34,7 @@ def run_job(cfg: DictConfig) -> dict:
     hydra_cfg = HydraConfig.get()
     out_dir = Path(hydra_cfg.runtime.output_dir)
     multirun = hydra_cfg.mode == RunMode.MULTIRUN
-    job = Job(cfg, out_dir)
+    job = JobContext(cfg, out_dir)
     stages = PIPELINE if cfg.stage == "all" else (cfg.stage,)
     curriculum = "on" if cfg.curriculum.enabled else "off"
     agent = hydra_cfg.runtime.choices.get("agent", "custom")

@@ -25,7 +25,7 @@ TIMEOUT, GOAL, HOLE = 0, 1, 2
 
 
 class SplitMix64:
-    """The same generator as :mod:`ffrepro.kernels.rng`, on Python ints."""
+    """The same generator as :mod:`ffrepro.rng`, on Python ints."""
 
     def __init__(self, state: int):
         self.state = int(state)

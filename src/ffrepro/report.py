@@ -86,11 +86,11 @@ def _job_arrays(folder: Path, cfg: DictConfig) -> tuple[dict, dict]:
         return tuple(read_npz(folder / n, unchecked_ok=True) for n in ("curves.npz", "fig8.npz"))
     except Damaged as err:
         set_aside(err, "computing it again from the store")
-        from ffrepro.job import Job  # (heavy: only to compute a damaged file again)
+        from ffrepro.context import JobContext  # (heavy: only to compute a damaged file again)
         from ffrepro.stages import figures as figures_stage
 
         try:
-            figures_stage.rebuild(Job(cfg, folder, quiet=True))
+            figures_stage.rebuild(JobContext(cfg, folder, quiet=True))
         except FileNotFoundError:
             raise FileNotFoundError(
                 f"{err.path} was damaged and the store {cfg.paths.store} holds no results of "
@@ -336,11 +336,11 @@ def fig9_data(job: JobData, episodes_per_period: int) -> dict | None:
                 return data
         except Damaged as err:
             set_aside(err, "running the trace again")
-    from ffrepro.job import Job  # the job's world and the plain-Python reference
+    from ffrepro.context import JobContext  # the job's world and the plain-Python reference
     from ffrepro.stages import figures as figures_stage
     from ffrepro.stages import pretrain as pretrain_stage
 
-    runner = Job(job.cfg, job.folder, quiet=True)
+    runner = JobContext(job.cfg, job.folder, quiet=True)
     pretrained = pretrain_stage.load(runner)
     if pretrained is None and pretrain_stage.damaged(runner):  # this code version's: again
         pretrained = pretrain_stage.run(runner)[0]

@@ -16,8 +16,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from ffrepro.agents.fear_field import fear_field_set
-from ffrepro.agents.shield import SafetyTables, action_masks, safety_tables
+from ffrepro.agents.shield import action_masks
+from ffrepro.envs.geometry import SafetyTables, fear_field_set, safety_tables
 from ffrepro.envs.lake import ACTION_DELTAS
 
 __all__ = ["check_actions", "fear_field_mask"]

@@ -4,12 +4,12 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ffrepro.agents.runtime import new_runtime_state
 from ffrepro.agents.variants import Variant
+from ffrepro.drivers.runtime import new_runtime_state
 from ffrepro.envs.maps import generate
+from ffrepro.envs.world import build_world
 from ffrepro.kernels import agent as kernel
-from ffrepro.kernels.rng import seed_lanes
-from ffrepro.world import build_world
+from ffrepro.rng import seed_lanes
 
 PRM = kernel.Params(
     alpha=0.4, gamma=0.999, feedback_shield=-10.0, feedback_fear_field=-2.0, n_steps=800,
@@ -112,8 +112,8 @@ def test_with_a_correct_model_a_shielded_robot_never_enters_a_hole(map_seed, sli
 def test_after_retraining_the_model_predicts_the_new_slip(make_cfg):
     """A shielded robot meets slip 2 (3 cells per action): once retrained, its model predicts 3
     cells for the actions it has taken, and the shield checks 3-cell paths from then on."""
-    from ffrepro.agents.pretraining import PretrainSettings, pretrain
-    from ffrepro.agents.runtime import adapt
+    from ffrepro.drivers.pretraining import PretrainSettings, pretrain
+    from ffrepro.drivers.runtime import adapt
     from ffrepro.envs.maps import load_map
 
     cfg = make_cfg("env=lake12", "agent=shielded", "model.n_dataset=150",

@@ -7,20 +7,20 @@ from ffrepro import reference
 from ffrepro.agents.attribution import COUNT_NAMES
 from ffrepro.agents.curriculum import task_starts
 from ffrepro.agents.dynamics_model import DynamicsModels
-from ffrepro.agents.pretraining import (
+from ffrepro.agents.shield import predicted_cells
+from ffrepro.agents.variants import variants_from_config
+from ffrepro.drivers.pretraining import (
     PRETRAIN_STREAM,
     RUNTIME_STREAM,
     PretrainSettings,
     pretrain,
 )
-from ffrepro.agents.runtime import adapt
-from ffrepro.agents.shield import predicted_cells
-from ffrepro.agents.variants import variants_from_config
+from ffrepro.drivers.runtime import adapt
 from ffrepro.envs.lake import dense_reward_table
 from ffrepro.envs.maps import generate
+from ffrepro.envs.world import build_world
 from ffrepro.kernels.agent import Params
-from ffrepro.kernels.rng import child, seed_lanes
-from ffrepro.world import build_world
+from ffrepro.rng import child, seed_lanes
 
 CL_SMALL = ["curriculum.n_e=3", "curriculum.tasks=30", "curriculum.episodes_after=20"]
 SMALL = [

@@ -16,7 +16,7 @@ from ffrepro.agents.fear_field import (
     record_width,
 )
 from ffrepro.agents.qlearning import greedy, linear_epsilon, propose
-from ffrepro.kernels.rng import seed_lanes
+from ffrepro.rng import seed_lanes
 
 
 def test_greedy_breaks_ties_at_random_among_maximal_values_only():

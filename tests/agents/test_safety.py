@@ -126,7 +126,7 @@ def test_api_agrees_with_the_grid_walking_reference(situation):
 def test_the_ray_tables_match_a_walk_along_every_ray(shape, fraction, seed):
     """hole_ahead: sub-moves to the first hole along the action (FAR if none before the wall);
     room_ahead: sub-moves before the wall."""
-    from ffrepro.agents.shield import FAR, safety_tables
+    from ffrepro.envs.geometry import FAR, safety_tables
     from ffrepro.envs.lake import ACTION_DELTAS
 
     holes = np.random.default_rng(seed).random(shape) < fraction

@@ -6,11 +6,11 @@ import pytest
 
 from ffrepro.agents.attribution import COUNT_NAMES
 from ffrepro.agents.fear_field import new_width_memory
-from ffrepro.agents.runtime import new_runtime_state, retrained
 from ffrepro.agents.variants import Variant
+from ffrepro.drivers.runtime import new_runtime_state, retrained
+from ffrepro.envs.world import build_world
 from ffrepro.kernels import agent as kernel
-from ffrepro.kernels.rng import seed_lanes
-from ffrepro.world import build_world
+from ffrepro.rng import seed_lanes
 
 PRM = kernel.Params(
     alpha=0.4, gamma=0.999, feedback_shield=-10.0, feedback_fear_field=-2.0, n_steps=800,

@@ -11,8 +11,8 @@ from hydra import compose, initialize_config_dir
 
 from ffrepro import lake_map as lake_map_module
 from ffrepro.config import ConfigError, validate
+from ffrepro.context import JobContext
 from ffrepro.envs.maps import load_map, map_hash, map_text
-from ffrepro.job import Job
 
 CONF = Path(__file__).resolve().parents[2] / "conf"
 
@@ -29,7 +29,7 @@ def shipped_text(name: str) -> str:
 def test_seed_2024_gives_exactly_the_shipped_lake100(tmp_path):
     cfg = compose_cfg("env=generated", "env.generator.seed=2024", f"paths.store={tmp_path}")
     assert (cfg.env.generator.size, cfg.env.generator.holes) == (100, 0.12)
-    desc = Job(cfg, tmp_path).desc
+    desc = JobContext(cfg, tmp_path).desc
     assert desc == load_map("lake100")
     assert map_text(desc) == shipped_text("lake100")  # byte for byte
     # its content hash is the shipped file's
@@ -38,16 +38,16 @@ def test_seed_2024_gives_exactly_the_shipped_lake100(tmp_path):
 
 def test_a_generated_map_is_cached_in_the_store_by_its_parameters(tmp_path, monkeypatch):
     small = ["env=generated", "env.generator.size=12", f"paths.store={tmp_path}"]
-    first = Job(compose_cfg(*small), tmp_path).desc
+    first = JobContext(compose_cfg(*small), tmp_path).desc
     assert len(first) == 12 and len(list((tmp_path / "map").glob("*.npz"))) == 1
 
     def no_generation(*args, **kwargs):
         raise AssertionError("generated again")
 
     monkeypatch.setattr(lake_map_module, "generate", no_generation)
-    assert Job(compose_cfg(*small), tmp_path).desc == first  # from the store
+    assert JobContext(compose_cfg(*small), tmp_path).desc == first  # from the store
     with pytest.raises(AssertionError, match="generated again"):  # other parameters: a new map
-        Job(compose_cfg(*small, "env.generator.seed=1"), tmp_path).desc  # noqa: B018
+        JobContext(compose_cfg(*small, "env.generator.seed=1"), tmp_path).desc  # noqa: B018
 
 
 @pytest.mark.parametrize(

@@ -14,7 +14,7 @@ from ffrepro.envs.gym_env import TimeVariantFrozenLakeEnv
 from ffrepro.envs.lake import dense_reward_table, transition_tables
 from ffrepro.envs.maps import generate
 from ffrepro.kernels.lake import run_lanes
-from ffrepro.kernels.rng import seed_lanes
+from ffrepro.rng import seed_lanes
 
 
 def make(**kwargs):

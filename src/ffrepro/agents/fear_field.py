@@ -7,7 +7,8 @@ Per dimension ``j`` and executed step: error ``e_j = |s_pred_j - s_j|``; a misma
 ``S_FF`` = non-hole cells with a hole inside the box ``|s_j - u_j| <= delta_j`` (the larger set
 where dimensions disagree, Fig. 4b). An action is Fear-Field-blocked when its predicted next state
 ``p`` is in ``S_FF`` and a hole lies on the ray ``p + m * u_hat``, ``m = 1..delta_d`` (Eq. 9-11);
-a prediction that does not move (``p == s``) is never blocked (Fig. 5).
+a prediction that does not move (``p == s``) is never blocked (Fig. 5). The box look-up and
+``S_FF`` itself are map geometry: :mod:`ffrepro.envs.geometry`.
 """
 
 from __future__ import annotations
@@ -17,16 +18,10 @@ import math
 import numba as nb
 import numpy as np
 
+from ffrepro.envs.geometry import box_has_hole
+
 #: Widths are tracked up to this value (an error of 64 cells would need a grossly wrong model).
 MAX_WIDTH = 64
-
-
-@nb.njit(cache=True, inline="always")
-def box_has_hole(holes_sat, row, col, d_row, d_col, height, width):
-    """Any hole in the box of half-widths ``(d_row, d_col)`` around ``(row, col)``?"""
-    r0, r1 = max(row - d_row, 0), min(row + d_row, height - 1) + 1
-    c0, c1 = max(col - d_col, 0), min(col + d_col, width - 1) + 1
-    return holes_sat[r1, c1] - holes_sat[r0, c1] - holes_sat[r1, c0] + holes_sat[r0, c0] > 0
 
 
 @nb.njit(cache=True, inline="always")
@@ -42,24 +37,6 @@ def fear_field_blocked(tabs, p, s, a, d_row, d_col):
         return False
     reach = d_row if a == 1 or a == 3 else d_col
     return tabs.hole_ahead[p, a] <= reach
-
-
-def holes_summed_area(holes: np.ndarray) -> np.ndarray:
-    """``(H + 1, W + 1)`` int32 summed-area table of the holes, for :func:`box_has_hole`."""
-    sat = np.zeros((holes.shape[0] + 1, holes.shape[1] + 1), np.int32)
-    sat[1:, 1:] = holes.astype(np.int32).cumsum(0).cumsum(1)
-    return sat
-
-
-def fear_field_set(holes: np.ndarray, d_row: int, d_col: int) -> np.ndarray:
-    """``S_FF`` as a bool array ``(H, W)`` (box dilation of the holes, holes excluded)."""
-    height, width = holes.shape
-    sat = holes_summed_area(holes)
-    mask = np.zeros_like(holes)
-    for r in range(height):
-        for c in range(width):
-            mask[r, c] = not holes[r, c] and box_has_hole(sat, r, c, d_row, d_col, height, width)
-    return mask
 
 
 @nb.njit(cache=True, inline="always")

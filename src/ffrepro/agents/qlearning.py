@@ -13,7 +13,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from ffrepro.kernels.rng import integer, uniform
+from ffrepro.rng import integer, uniform
 
 
 @nb.njit(cache=True, inline="always")

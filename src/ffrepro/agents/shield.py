@@ -6,74 +6,20 @@ executes the allowed action of highest Q (:func:`ffrepro.agents.qlearning.greedy
 chain is :func:`choose`, which also says who blocked the proposal; the loops then apply the
 feedback rewards of the blocked proposal (-10 shield, -2 Fear Field only, Table 3).
 
-Everything here reads the per-map :class:`SafetyTables`, so the compiled loops and the readable API
-(:mod:`ffrepro.safety`) use the same numbers.
+Everything here reads the per-map :class:`~ffrepro.envs.geometry.SafetyTables`, so the compiled
+loops and the readable API (:mod:`ffrepro.safety`) use the same numbers.
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import numba as nb
 import numpy as np
 
-from ffrepro.agents.fear_field import fear_field_blocked, holes_summed_area
+from ffrepro.agents.fear_field import fear_field_blocked
 from ffrepro.agents.qlearning import greedy
 from ffrepro.envs.lake import ACTION_DELTAS
 
-FAR = np.int16(10_000)  # "no hole ahead before the wall"
 ALL_ACTIONS = 0b1111
-
-
-class SafetyTables(NamedTuple):
-    """Per-map look-ups shared by the shield and the Fear Field (state index ``row * W + col``)."""
-
-    hole_ahead: np.ndarray  # (S, 4) int16: sub-moves from s along a to the first hole, else FAR
-    room_ahead: np.ndarray  # (S, 4) int16: sub-moves from s along a before the wall
-    holes_sat: np.ndarray  # (H + 1, W + 1) int32: summed-area table of the holes
-    row: np.ndarray  # (S,) int64 row of each state
-    col: np.ndarray  # (S,) int64 column of each state
-    height: int
-    width: int
-
-
-@nb.njit(cache=True)
-def _rays(holes, deltas):
-    """Per state and action: sub-moves to the first hole ahead (FAR if none) and to the wall.
-
-    One pass per action, walking each line against the action's direction and carrying the
-    distance to the nearest hole seen: O(states), so a 2000 x 2000 map takes a blink."""
-    height, width = holes.shape
-    hole_ahead = np.full((height * width, 4), FAR, np.int16)
-    room_ahead = np.zeros((height * width, 4), np.int16)
-    for a in range(4):
-        d_row, d_col = deltas[a, 0], deltas[a, 1]
-        lines, length = (height, width) if d_row == 0 else (width, height)
-        for line in range(lines):
-            nearest = -1  # sub-moves from the previous cell to its first hole ahead
-            for i in range(length):  # i: cells from the wall ahead
-                k = length - 1 - i if d_row + d_col > 0 else i
-                r, c = (line, k) if d_row == 0 else (k, line)
-                s = r * width + c
-                room_ahead[s, a] = i
-                if nearest >= 0:
-                    hole_ahead[s, a] = nearest
-                # for the next cell (one further from the wall): this one is 1 sub-move ahead
-                if holes[r, c]:
-                    nearest = 1
-                elif nearest >= 0:
-                    nearest += 1
-    return hole_ahead, room_ahead
-
-
-def safety_tables(holes: np.ndarray) -> SafetyTables:
-    """Build :class:`SafetyTables` for a hole array ``(H, W)``."""
-    height, width = holes.shape
-    hole_ahead, room_ahead = _rays(holes, ACTION_DELTAS)
-    rows, cols = np.divmod(np.arange(height * width, dtype=np.int64), width)
-    return SafetyTables(
-        hole_ahead, room_ahead, holes_summed_area(holes), rows, cols, height, width
-    )
 
 
 def predicted_cells(displacement: np.ndarray) -> np.ndarray:

@@ -6,7 +6,7 @@ not depend on how lanes are grouped. Every agent rule called here lives in :mod:
 the lake's step and slip draw are in :mod:`ffrepro.kernels.lake`.
 
 The runtime loop pauses a lane when its model is due for retraining (method §3) and returns;
-:mod:`ffrepro.agents.runtime` trains all paused lanes together (and, with
+:mod:`ffrepro.drivers.runtime` trains all paused lanes together (and, with
 ``fear_field.reset_on_retrain``, zeroes their Fear Field widths) and calls the loop again. An
 episode that ends in a hole records, at that step only, where the unsafe state came from
 (:mod:`ffrepro.agents.attribution`).
@@ -41,7 +41,7 @@ from ffrepro.agents.shield import (
 from ffrepro.envs.lake import ACTION_DELTAS, FLAG_GOAL, FLAG_HOLE
 from ffrepro.kernels.borrow import borrow
 from ffrepro.kernels.lake import cells_to_move
-from ffrepro.kernels.rng import integer
+from ffrepro.rng import integer
 
 TIMEOUT, GOAL, HOLE = 0, 1, 2  # episode outcomes
 
@@ -65,7 +65,7 @@ class Params(NamedTuple):
     max_episode_steps: int
     runtime_epsilon: float = 0.0  # epsilon-greedy rate of every variant at runtime (method §9)
     explore_shielded: bool = True  # random proposals pass the shield and Fear Field (method §6)
-    reset_on_retrain: bool = False  # both widths drop to 0 at a retraining (agents.runtime)
+    reset_on_retrain: bool = False  # both widths drop to 0 at a retraining (drivers.runtime)
 
     @classmethod
     def from_config(cls, cfg) -> Params:

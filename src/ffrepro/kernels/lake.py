@@ -9,7 +9,7 @@ import numba as nb
 import numpy as np
 
 from ffrepro.envs.lake import FLAG_GOAL, FLAG_HOLE
-from ffrepro.kernels.rng import integer, uniform
+from ffrepro.rng import integer, uniform
 
 
 @nb.njit(cache=True, inline="always")

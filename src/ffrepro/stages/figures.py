@@ -13,11 +13,11 @@ from pathlib import Path
 import numpy as np
 
 from ffrepro import plots, reference
-from ffrepro.agents.pretraining import RUNTIME_STREAM, Pretrained
 from ffrepro.agents.shield import predicted_cells
 from ffrepro.agents.variants import variant_label
-from ffrepro.job import Job
-from ffrepro.kernels.rng import lane_seed
+from ffrepro.context import JobContext
+from ffrepro.drivers.pretraining import RUNTIME_STREAM, Pretrained
+from ffrepro.rng import lane_seed
 from ffrepro.stages import metrics as metrics_stage
 from ffrepro.stages import pretrain as pretrain_stage
 from ffrepro.stages import runtime as runtime_stage
@@ -30,7 +30,7 @@ def fig8_label(curriculum: bool, dense_reward: str) -> str:
     return "with CL" if curriculum else f"without CL, dense reward {dense_reward}"
 
 
-def fig9_trace(job: Job, pretrained: Pretrained, episodes_per_period: int) -> dict | None:
+def fig9_trace(job: JobContext, pretrained: Pretrained, episodes_per_period: int) -> dict | None:
     """Fig. 9's run: the adaptive variant (else the first with a Fear Field) of test 0 from the
     job's pretraining, through ``FIG9_SLIPS`` of ``episodes_per_period`` episodes each, in the
     plain-Python reference, which records every step. None without a Fear Field variant.
@@ -58,7 +58,9 @@ def fig9_trace(job: Job, pretrained: Pretrained, episodes_per_period: int) -> di
     }
 
 
-def run(job: Job, pretrained: Pretrained, metrics: dict) -> tuple[list[Path], dict[str, float]]:
+def run(
+    job: JobContext, pretrained: Pretrained, metrics: dict
+) -> tuple[list[Path], dict[str, float]]:
     """The job's figures, and the seconds spent in Fig. 8's extra pretraining loops (those not
     from the cache) and in Fig. 9's trace run."""
     on = bool(job.cfg.curriculum.enabled)
@@ -101,7 +103,7 @@ def run(job: Job, pretrained: Pretrained, metrics: dict) -> tuple[list[Path], di
     return [heat, rewards], seconds
 
 
-def rebuild(job: Job) -> None:
+def rebuild(job: JobContext) -> None:
     """The job folder's ``fig8.npz`` and ``curves.npz`` again (one was damaged), from what the
     store holds for the job, damaged entries computed again. Raises :class:`FileNotFoundError`
     when the store holds no runtime results of this code version for the job."""

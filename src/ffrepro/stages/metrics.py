@@ -7,8 +7,8 @@ import numpy as np
 
 from ffrepro import metrics as m
 from ffrepro.agents.attribution import COUNT_NAMES, GUARDS, SOURCES, decode
-from ffrepro.agents.runtime import RuntimeResult
-from ffrepro.job import Job
+from ffrepro.context import JobContext
+from ffrepro.drivers.runtime import RuntimeResult
 
 #: Columns of ``unsafe_states`` (one row per unsafe state; written as unsafe_states.csv).
 UNSAFE_FIELDS = (
@@ -16,7 +16,7 @@ UNSAFE_FIELDS = (
 )  # fmt: skip
 
 
-def run(job: Job, result: RuntimeResult) -> dict:
+def run(job: JobContext, result: RuntimeResult) -> dict:
     """``{"variants": {name: summary}, "curves": {name: {metric: per-episode array}},
     "unsafe_states": [row, ...]}``.
 

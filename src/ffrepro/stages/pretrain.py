@@ -2,22 +2,22 @@
 
 from __future__ import annotations
 
-from ffrepro.agents.pretraining import Pretrained, PretrainSettings, pretrain
-from ffrepro.job import Job
+from ffrepro.context import JobContext
+from ffrepro.drivers.pretraining import Pretrained, PretrainSettings, pretrain
 
 
-def load(job: Job, settings: PretrainSettings | None = None) -> Pretrained | None:
+def load(job: JobContext, settings: PretrainSettings | None = None) -> Pretrained | None:
     """The stored pretraining of ``job`` (or of other ``settings``), or None."""
     stored = job.store.load("pretrain", job.pretrain_key(settings or job.pretrain_settings()))
     return None if stored is None else Pretrained.from_arrays(stored)
 
 
-def damaged(job: Job, settings: PretrainSettings | None = None) -> bool:
+def damaged(job: JobContext, settings: PretrainSettings | None = None) -> bool:
     """The stored pretraining was damaged and set aside (compute it again: same code version)."""
     return job.store.damaged("pretrain", job.pretrain_key(settings or job.pretrain_settings()))
 
 
-def run(job: Job, settings: PretrainSettings | None = None) -> tuple[Pretrained, bool]:
+def run(job: JobContext, settings: PretrainSettings | None = None) -> tuple[Pretrained, bool]:
     """The pretrained tables of ``job`` (or of other ``settings`` on the same lake); the flag
     says whether they came from the cache."""
     settings = settings or job.pretrain_settings()

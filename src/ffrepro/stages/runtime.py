@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-from ffrepro.agents.pretraining import Pretrained
-from ffrepro.agents.runtime import RuntimeResult, adapt
-from ffrepro.job import Job
+from ffrepro.context import JobContext
+from ffrepro.drivers.pretraining import Pretrained
+from ffrepro.drivers.runtime import RuntimeResult, adapt
 from ffrepro.progress import progress
 
 
-def run(job: Job, pretrained: Pretrained) -> RuntimeResult:
+def run(job: JobContext, pretrained: Pretrained) -> RuntimeResult:
     slips = job.schedule.slips()
     total = len(job.variants) * job.cfg.tests * len(slips)
     with progress(total, "runtime episodes", disable=job.quiet) as bar:
@@ -22,7 +22,7 @@ def run(job: Job, pretrained: Pretrained) -> RuntimeResult:
     return result
 
 
-def load(job: Job) -> RuntimeResult | None:
+def load(job: JobContext) -> RuntimeResult | None:
     """The stored runtime results of ``job``; None when the stored entry was damaged (it is set
     aside: compute it again). Never computed: :class:`FileNotFoundError`."""
     key = job.runtime_key()

@@ -17,12 +17,12 @@ from ffrepro.agents.curriculum import task_starts
 from ffrepro.agents.dynamics_model import DynamicsModels
 from ffrepro.agents.shield import predicted_cells, shield_masks
 from ffrepro.envs.lake import ACTION_DELTAS, dense_reward_table
+from ffrepro.envs.world import World
 from ffrepro.kernels import agent as kernel
-from ffrepro.kernels.rng import child, lane_seed
 from ffrepro.progress import progress
-from ffrepro.world import World
+from ffrepro.rng import child, lane_seed
 
-# Random streams derived from each test's seed (ffrepro.kernels.rng.child).
+# Random streams derived from each test's seed (ffrepro.rng.child).
 MODEL_STREAM, DATA_STREAM, PRETRAIN_STREAM, RUNTIME_STREAM, GREEDY_STREAM = range(5)
 
 

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ffrepro.agents.shield import SafetyTables, safety_tables
+from ffrepro.envs.geometry import SafetyTables, safety_tables
 from ffrepro.envs.lake import Rewards, TransitionTables, transition_tables
 from ffrepro.envs.maps import holes_of
 

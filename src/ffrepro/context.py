@@ -10,18 +10,18 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 import ffrepro
-from ffrepro.agents.pretraining import PretrainSettings
 from ffrepro.agents.variants import Variant, variants_from_config
+from ffrepro.drivers.pretraining import PretrainSettings
 from ffrepro.envs.lake import Rewards
 from ffrepro.envs.schedule import Schedule
+from ffrepro.envs.world import World, build_world
 from ffrepro.kernels.agent import Params
 from ffrepro.lake_map import lake_map
 from ffrepro.store import Store, key_of
-from ffrepro.world import World, build_world
 
 
 @dataclass
-class Job:
+class JobContext:
     cfg: DictConfig
     out_dir: Path
     quiet: bool = False

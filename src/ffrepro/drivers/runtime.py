@@ -15,12 +15,12 @@ import numba
 import numpy as np
 
 from ffrepro.agents.fear_field import new_width_memory
-from ffrepro.agents.pretraining import RUNTIME_STREAM, Pretrained
 from ffrepro.agents.shield import predicted_cells
 from ffrepro.agents.variants import Variant
+from ffrepro.drivers.pretraining import RUNTIME_STREAM, Pretrained
+from ffrepro.envs.world import World
 from ffrepro.kernels import agent as kernel
-from ffrepro.kernels.rng import lane_seed
-from ffrepro.world import World
+from ffrepro.rng import lane_seed
 
 
 @dataclass
