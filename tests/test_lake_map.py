@@ -14,7 +14,7 @@ from ffrepro.config import ConfigError, validate
 from ffrepro.context import JobContext
 from ffrepro.envs.maps import load_map, map_hash, map_text
 
-CONF = Path(__file__).resolve().parents[2] / "conf"
+CONF = Path(__file__).resolve().parents[1] / "conf"
 
 
 def compose_cfg(*overrides):
