@@ -43,9 +43,9 @@ from hydra import compose, initialize_config_dir
 
 import ffrepro
 from ffrepro.agents.curriculum import task_starts
-from ffrepro.agents.dynamics_model import benchmark_retraining
 from ffrepro.agents.shield import predicted_cells
 from ffrepro.agents.variants import variants_from_config
+from ffrepro.drivers.model_training import benchmark_retraining
 from ffrepro.drivers.pretraining import PRETRAIN_STREAM, RUNTIME_STREAM, PretrainSettings, pretrain
 from ffrepro.drivers.runtime import adapt
 from ffrepro.envs.lake import dense_reward_table

@@ -18,6 +18,7 @@ import numpy as np
 from ffrepro.agents.attribution import FALLBACK, MODEL_ERROR, UNSHIELDED
 from ffrepro.agents.fear_field import MAX_WIDTH
 from ffrepro.agents.shield import predicted_cells
+from ffrepro.drivers.model_training import fit
 from ffrepro.envs.lake import ACTION_DELTAS, slide
 
 MASK64 = (1 << 64) - 1
@@ -225,7 +226,7 @@ def run_robot(holes, q, cells, variant, slips, prm, rng_state, model=None, lane=
             if armed and since >= prm.n_dataset:  # retrain between two steps (Algorithm 1, 6-8)
                 u = np.array([[x for x, _ in samples]])
                 d = np.array([[y for _, y in samples]])
-                model.fit(np.array([lane]), u, d, np.array([len(samples)]))
+                fit(model, np.array([lane]), u, d, np.array([len(samples)]))
                 cells = list(predicted_cells(model.displacement_table(np.array([lane]))[0]))
                 armed, since = False, 0
                 rec["retrainings"] += 1

@@ -5,7 +5,8 @@
 1-H-1, ``f_k(x) = w2_k . relu(x w1_k + b1_k) + b2_k``, trained on the sum of their own mean
 squared errors. Its weights use the layout of :class:`ffrepro.agents.dynamics_model.DynamicsModels`
 (one row per network: ``w1[0:H], b1[H:2H], w2[2H:3H], b2[3H]``), so ``torch.autograd`` and
-``torch.optim.Adam`` can check the loop step by step (tests/agents/test_dynamics_model.py).
+``torch.optim.Adam`` can check the loop step by step (tests/kernels/test_model.py and
+tests/drivers/test_model_training.py).
 """
 
 from __future__ import annotations

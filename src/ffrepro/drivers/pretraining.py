@@ -16,6 +16,7 @@ import numpy as np
 from ffrepro.agents.curriculum import task_starts
 from ffrepro.agents.dynamics_model import DynamicsModels
 from ffrepro.agents.shield import predicted_cells, shield_masks
+from ffrepro.drivers.model_training import fit
 from ffrepro.envs.lake import ACTION_DELTAS, dense_reward_table
 from ffrepro.envs.world import World
 from ffrepro.kernels import agent as kernel
@@ -131,7 +132,7 @@ def fit_given_models(world: World, seeds: list[np.random.SeedSequence], model_cf
     ]
     inputs = np.stack([u for u, _ in data])
     targets = np.stack([d for _, d in data])
-    models.fit(np.arange(n), inputs, targets, np.full(n, n_samples))
+    fit(models, np.arange(n), inputs, targets, np.full(n, n_samples))
     return models
 
 

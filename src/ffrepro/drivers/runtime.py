@@ -17,6 +17,7 @@ import numpy as np
 from ffrepro.agents.fear_field import new_width_memory
 from ffrepro.agents.shield import predicted_cells
 from ffrepro.agents.variants import Variant
+from ffrepro.drivers.model_training import fit
 from ffrepro.drivers.pretraining import RUNTIME_STREAM, Pretrained
 from ffrepro.envs.world import World
 from ffrepro.kernels import agent as kernel
@@ -184,9 +185,10 @@ def adapt(
         order = (state.sample_head[due, None] + np.arange(size)) % size
         order = np.where(state.sample_fill[due, None] < size, np.arange(size), order)
         rows = due[:, None]
-        models.fit(
-            due, state.sample_u[rows, order], state.sample_d[rows, order], state.sample_fill[due]
-        )
+        fit(
+            models, due, state.sample_u[rows, order], state.sample_d[rows, order],
+            state.sample_fill[due],
+        )  # fmt: skip
         cells = np.stack([predicted_cells(t) for t in models.displacement_table(due)])
         retrained(world.safety, state, due, cells, prm.reset_on_retrain)
         fit_seconds += time.perf_counter() - start

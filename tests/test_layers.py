@@ -1,0 +1,150 @@
+"""The imports between ffrepro's parts point one way: rules (agents) <- compiled loops (kernels) <-
+drivers <- stages <- pipeline <- CLI, with the lake (envs) and the random numbers (rng) below them.
+
+A part is a subpackage (``agents``, ``envs``, ...) or a top-level module (``config``, ``report``,
+...); ``ffrepro`` is the package's own ``__init__``. Every import counts, also one inside a
+function: a lazy import hides a cycle from Python, not from a reader.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+import ffrepro
+
+SRC = Path(ffrepro.__file__).parent
+
+# Each part may import only parts of a lower layer, never these.
+LAYERS = ["rng", "envs", "agents", "kernels", "drivers", "stages", "pipeline", "__main__"]
+
+
+def _part(root: Path, dotted: str) -> str | None:
+    """The part that the module ``dotted`` (``ffrepro.x.y``) belongs to; None outside ffrepro."""
+    names = dotted.split(".")
+    if names[0] != "ffrepro":
+        return None
+    if len(names) == 1:
+        return "ffrepro"
+    head = names[1]
+    if (root / head).is_dir() or (root / f"{head}.py").is_file():
+        return head
+    return "ffrepro"  # a name defined in ffrepro/__init__.py
+
+
+def _own_part(root: Path, path: Path) -> str:
+    rel = path.relative_to(root)
+    if len(rel.parts) == 1:
+        return "ffrepro" if rel.name == "__init__.py" else rel.stem
+    return rel.parts[0]
+
+
+def import_graph(root: Path) -> dict[str, set[str]]:
+    """``{part: parts it imports}`` from the source under ``root`` (the ``ffrepro`` folder)."""
+    graph: dict[str, set[str]] = {}
+    for path in sorted(root.rglob("*.py")):
+        own = _own_part(root, path)
+        targets = graph.setdefault(own, set())
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Import):
+                dotted = [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                # ``from ffrepro import tracking`` imports the module ffrepro.tracking
+                dotted = [f"{node.module}.{alias.name}" for alias in node.names]
+            else:
+                continue
+            targets.update(p for d in dotted if (p := _part(root, d)) not in (None, own))
+    return graph
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one part (Tarjan), each sorted."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    found: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in sorted(graph.get(v, ())):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                found.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return found
+
+
+def upward_imports(graph: dict[str, set[str]]) -> list[str]:
+    """``"a -> b"`` for each part ``a`` of :data:`LAYERS` that imports a part ``b`` above it."""
+    bad = []
+    for i, part in enumerate(LAYERS):
+        for above in LAYERS[i + 1 :]:
+            if above in graph.get(part, ()):
+                bad.append(f"{part} -> {above}")
+    return bad
+
+
+def test_cycles_are_found():
+    """A hand-made graph: one 3-cycle, one 2-cycle, and a part on no cycle."""
+    graph = {"a": {"b"}, "b": {"c"}, "c": {"a", "d"}, "d": {"e"}, "e": {"d"}, "f": {"a"}}
+    assert sorted(cycles(graph)) == [["a", "b", "c"], ["d", "e"]]
+    assert cycles({"a": {"b"}, "b": set()}) == []
+
+
+def test_upward_imports_are_found():
+    graph = {"agents": {"envs", "kernels"}, "kernels": {"agents"}, "envs": {"rng", "drivers"}}
+    assert upward_imports(graph) == ["envs -> drivers", "agents -> kernels"]
+
+
+def test_graph_reads_every_import_form(tmp_path):
+    """``import``, ``from ... import``, a name of ``__init__`` and an import inside a function."""
+    pkg = tmp_path / "ffrepro"
+    (pkg / "agents").mkdir(parents=True)
+    (pkg / "__init__.py").write_text("from ffrepro import folders\n")
+    (pkg / "folders.py").write_text("")
+    (pkg / "store.py").write_text("import ffrepro.agents.rules\n")
+    (pkg / "agents" / "__init__.py").write_text("from ffrepro import use_cache\n")
+    (pkg / "agents" / "rules.py").write_text(
+        "import numpy\nfrom ffrepro.agents import other\n\n"
+        "def f():\n    from ffrepro import store\n"
+    )
+    graph = import_graph(pkg)
+    assert graph == {
+        "ffrepro": {"folders"},
+        "folders": set(),
+        "store": {"agents"},
+        "agents": {"ffrepro", "store"},
+    }
+
+
+@pytest.mark.parametrize("check", ["cycles", "layers"])
+def test_ffrepro_imports_point_one_way(check):
+    graph = import_graph(SRC)
+    assert {"agents", "kernels", "envs", "stages"} <= set(graph)  # the source was read
+    if check == "cycles":
+        assert cycles(graph) == [], "import cycles between ffrepro's parts"
+    else:
+        assert upward_imports(graph) == [], "imports against the layers " + " <- ".join(LAYERS)
+
+
+def test_rng_imports_no_subpackage():
+    """The random numbers are a leaf: only the package's own ``__init__`` (the Numba cache)."""
+    graph = import_graph(SRC)
+    assert "rng" in graph and graph["rng"] <= {"ffrepro"}
