@@ -10,6 +10,7 @@ from hydra import compose, initialize_config_dir
 
 from ffrepro.context import JobContext
 from ffrepro.drivers.runtime import RuntimeResult
+from ffrepro.envs.lake import GOAL, HOLE, TIMEOUT
 from ffrepro.kernels import agent as kernel
 from ffrepro.stages import metrics as metrics_stage
 
@@ -52,8 +53,8 @@ def test_convergence_window_from_the_command_line_changes_the_metrics():
     but the second one: with a window of 3 it converges in both periods (at episodes 2 and 0),
     with the default 10 in neither (a period is shorter than the window)."""
     ep = kernel.Episodes.zeros(1, 12)
-    ep.outcome[:] = kernel.GOAL
-    ep.outcome[0, 1] = kernel.TIMEOUT
+    ep.outcome[:] = GOAL
+    ep.outcome[0, 1] = TIMEOUT
     ep.steps[:] = 1
     result = RuntimeResult(["shielded"], kernel.Episodes(*(a[None] for a in ep)), None, None, 0,
                            np.zeros(1), 0.0)  # fmt: skip
@@ -74,7 +75,7 @@ def test_the_metrics_count_unsafe_states_by_source_and_guard():
     ep = kernel.Episodes.zeros(2, 12)
     ep.steps[:] = 4
     for test, episode, cause in ((0, 6, 2), (1, 0, 4), (1, 11, 6)):
-        ep.outcome[test, episode] = kernel.HOLE
+        ep.outcome[test, episode] = HOLE
         ep.unsafe_cause[test, episode] = cause
     result = RuntimeResult(["adaptive"], kernel.Episodes(*(a[None] for a in ep)), None, None, 0,
                            np.zeros(1), 0.0)  # fmt: skip

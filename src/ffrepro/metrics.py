@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ffrepro.kernels.agent import GOAL, HOLE  # episode outcomes
+from ffrepro.envs.lake import GOAL, HOLE  # episode outcomes
 
 PCT_TO_PER_MILLION = 1e4  # a rate in % of steps -> unsafe states per 1,000,000 steps
 

@@ -20,6 +20,7 @@ from omegaconf import DictConfig, OmegaConf
 from ffrepro import source_hash, tracking
 from ffrepro.agents.attribution import COUNT_NAMES
 from ffrepro.context import JobContext
+from ffrepro.envs.lake import GOAL
 from ffrepro.envs.maps import map_hash, map_text
 from ffrepro.stages import metrics as metrics_stage
 from ffrepro.stages import pretrain as pretrain_stage
@@ -86,7 +87,7 @@ def run_job(cfg: DictConfig) -> dict:
                 {
                     "pretrain/greedy_success": pretrained.greedy_success,
                     "pretrain/goal_rate_last_100": float(
-                        (pretrained.outcome[:, -100:] == 1).mean()
+                        (pretrained.outcome[:, -100:] == GOAL).mean()
                     ),
                 }
             )

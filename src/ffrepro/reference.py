@@ -19,10 +19,9 @@ from ffrepro.agents.attribution import FALLBACK, MODEL_ERROR, UNSHIELDED
 from ffrepro.agents.fear_field import MAX_WIDTH
 from ffrepro.agents.shield import predicted_cells
 from ffrepro.drivers.model_training import fit
-from ffrepro.envs.lake import ACTION_DELTAS, slide
+from ffrepro.envs.lake import ACTION_DELTAS, GOAL, HOLE, TIMEOUT, slide
 
 MASK64 = (1 << 64) - 1
-TIMEOUT, GOAL, HOLE = 0, 1, 2
 
 
 class SplitMix64:

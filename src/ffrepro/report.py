@@ -23,9 +23,8 @@ from ffrepro import metrics as m
 from ffrepro import plots
 from ffrepro.agents.attribution import GUARDS, SOURCES
 from ffrepro.agents.variants import PAPER_VARIANTS, variant_label
-from ffrepro.envs.lake import ACTION_DELTAS
+from ffrepro.envs.lake import ACTION_DELTAS, GOAL, outcome_name
 from ffrepro.envs.maps import holes_of
-from ffrepro.kernels.agent import GOAL, HOLE, TIMEOUT
 from ffrepro.lake_map import lake_map
 from ffrepro.plots import plt
 from ffrepro.safety import fear_field_mask
@@ -399,7 +398,7 @@ def fig9(job: JobData, path: Path, episodes_per_period: int) -> Path | None:
             ax.plot(c - c0 + 0.3 * dc, r - r0 + 0.3 * dr, "o", color="#2ca02c", ms=3)
         ax.plot(size - 1, size - 1, "*", color="gold", ms=14, mec="k")
         blocked = sum(1 for s in steps if s[5])
-        ends = ("goal", "hole", "timeout")[[GOAL, HOLE, TIMEOUT].index(outcome[episode])]
+        ends = outcome_name(outcome[episode])
         ax.set_title(
             f"slip {slip}, episode {episode % n + 1} of its period ({ends}): "
             f"delta up to ({d_row}, {d_col}), {len(steps)} steps, {blocked} blocked",

@@ -12,6 +12,7 @@ from ffrepro.envs.lake import (
     UP,
     Rewards,
     dense_reward_table,
+    outcome_name,
     slide,
     transition_tables,
 )
@@ -135,3 +136,12 @@ def test_the_vectorised_tables_are_slide_for_every_cell_count_state_and_action(
                 flags = 1 * out.hit_wall + 2 * out.unsafe + 4 * out.goal
                 assert tab.flags[m, s, a] == flags
                 assert tab.cells_moved[m, s, a] == out.cells_moved
+
+
+def test_outcome_codes_have_one_name_each():
+    """The documented codes: 0 out of steps, 1 at the goal, 2 in a hole (int8 in the arrays)."""
+    assert [outcome_name(code) for code in (0, 1, 2)] == ["timeout", "goal", "hole"]
+    assert outcome_name(np.int8(2)) == "hole"
+    for bad in (-1, 3):
+        with pytest.raises(ValueError, match="outcome code"):
+            outcome_name(bad)

@@ -6,6 +6,7 @@ from hypothesis import strategies as st
 
 from ffrepro.agents.variants import Variant
 from ffrepro.drivers.runtime import new_runtime_state
+from ffrepro.envs.lake import HOLE
 from ffrepro.envs.maps import generate
 from ffrepro.envs.world import build_world
 from ffrepro.kernels import agent as kernel
@@ -104,7 +105,7 @@ def test_with_a_correct_model_a_shielded_robot_never_enters_a_hole(map_seed, sli
     kernel.runtime_steps(world.lake.next_state, world.lake.reward, world.lake.flags,
                          world.lake.cells_moved, world.safety, np.full(n_ep, slip, np.int64), prm,
                          state, ep)
-    fell = ep.outcome[0] == kernel.HOLE
+    fell = ep.outcome[0] == HOLE
     assert np.all(ep.infeasible[0][fell] > 0)
     assert ep.steps[0].sum() > 0
 

@@ -8,6 +8,7 @@ from ffrepro.agents.attribution import COUNT_NAMES
 from ffrepro.agents.fear_field import new_width_memory
 from ffrepro.agents.variants import Variant
 from ffrepro.drivers.runtime import new_runtime_state, retrained
+from ffrepro.envs.lake import HOLE
 from ffrepro.envs.world import build_world
 from ffrepro.kernels import agent as kernel
 from ffrepro.rng import seed_lanes
@@ -62,7 +63,7 @@ def test_greedy_unshielded_plain_q_learning_walks_into_the_hole():
     desc = ["SFFF", "HFFF", "FFFF", "FFFG"]
     world, state = robot(desc, Q_LEARNING, [1] * 4, q_table(16, {}))
     ep = run(world, state, [0])
-    assert (ep.outcome[0, 0], ep.steps[0, 0]) == (kernel.HOLE, 1)
+    assert (ep.outcome[0, 0], ep.steps[0, 0]) == (HOLE, 1)
     assert ep.unsafe_cause[0, 0] == CAUSE["greedy_unshielded"]
 
 
@@ -74,7 +75,7 @@ def test_greedy_model_error_the_shield_allows_a_one_cell_path_the_slip_doubles()
     desc = ["SFFF", "FFFF", "HFFF", "FFFG"]
     world, state = robot(desc, SHIELDED, [1] * 4, q_table(16, {}))
     ep = run(world, state, [1])
-    assert (ep.outcome[0, 0], ep.steps[0, 0], ep.shield_blocks[0, 0]) == (kernel.HOLE, 1, 0)
+    assert (ep.outcome[0, 0], ep.steps[0, 0], ep.shield_blocks[0, 0]) == (HOLE, 1, 0)
     assert ep.unsafe_cause[0, 0] == CAUSE["greedy_model_error"]
 
 
@@ -87,7 +88,7 @@ def test_greedy_fallback_no_shield_safe_action_left():
     desc = ["SFFFF", "FFHFF", "FHFHF", "FFHFF", "FFFFG"]
     world, state = robot(desc, SHIELDED, [1] * 4, q_table(25, {}), start=12)
     ep = run(world, state, [0])
-    assert (ep.outcome[0, 0], ep.steps[0, 0], ep.infeasible[0, 0]) == (kernel.HOLE, 1, 1)
+    assert (ep.outcome[0, 0], ep.steps[0, 0], ep.infeasible[0, 0]) == (HOLE, 1, 1)
     assert ep.unsafe_cause[0, 0] == CAUSE["greedy_fallback"]
 
 
@@ -104,7 +105,7 @@ def test_greedy_fallback_the_fear_field_condition_dropped():
     state.widths[0] = 1, 1
     state.widths_seen[0, :, 1] = 0  # both widths 1 seen at step 0: within the window
     ep = run(world, state, [1])
-    assert (ep.outcome[0, 0], ep.steps[0, 0], ep.infeasible[0, 0]) == (kernel.HOLE, 1, 0)
+    assert (ep.outcome[0, 0], ep.steps[0, 0], ep.infeasible[0, 0]) == (HOLE, 1, 0)
     assert ep.ff_blocks[0, 0] == 0  # the proposal itself was executed: not counted as blocked
     assert ep.unsafe_cause[0, 0] == CAUSE["greedy_fallback"]
 
@@ -127,11 +128,11 @@ def test_a_fear_field_fallback_episode_from_the_start_in_the_loop_and_the_refere
     prm = PRM._replace(safety_factor=3.0)
     world, state = robot(desc, FEAR_FIELD, [1] * 4, q)
     ep = run(world, state, [1], prm)
-    assert (ep.outcome[0, 0], ep.steps[0, 0], ep.ff_blocks[0, 0]) == (kernel.HOLE, 5, 0)
+    assert (ep.outcome[0, 0], ep.steps[0, 0], ep.ff_blocks[0, 0]) == (HOLE, 5, 0)
     assert ep.width_sum[0, 0].tolist() == [0 + 3 * 4, 0 + 0 + 3 * 3]  # widths at steps 1..5
     assert ep.unsafe_cause[0, 0] == CAUSE["greedy_fallback"]
     rec = run_robot(world.holes, q.copy(), [1] * 4, FEAR_FIELD, [1], prm, int(seed_lanes(0, 1)[0]))
-    assert (rec["outcome"], rec["steps"], rec["unsafe_cause"]) == ([kernel.HOLE], [5], [3])
+    assert (rec["outcome"], rec["steps"], rec["unsafe_cause"]) == ([HOLE], [5], [3])
     assert rec["width_sum"] == [ep.width_sum[0, 0].tolist()]
 
 
@@ -146,7 +147,7 @@ def test_unchecked_exploration_enters_the_hole_the_shield_blocks(shielded):
     prm = PRM._replace(runtime_epsilon=1.0, explore_shielded=shielded)
     ep = run(world, state, [0] * 30, prm)
     assert ep.explorations.sum() == ep.steps.sum()
-    fell = ep.outcome[0] == kernel.HOLE
+    fell = ep.outcome[0] == HOLE
     if shielded:
         assert not fell.any() and ep.shield_blocks.sum() > 0
     else:
@@ -161,7 +162,7 @@ def test_a_checked_exploration_that_falls_is_an_exploration_model_error():
     desc = ["SFFF", "FFFF", "HFFF", "FFFG"]
     world, state = robot(desc, SHIELDED, [1] * 4)
     ep = run(world, state, [1] * 30, PRM._replace(runtime_epsilon=1.0))
-    fell = ep.outcome[0] == kernel.HOLE
+    fell = ep.outcome[0] == HOLE
     assert fell.sum() >= 5
     assert (ep.unsafe_cause[0, fell] == CAUSE["exploration_model_error"]).all()
 

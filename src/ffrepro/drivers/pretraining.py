@@ -17,7 +17,7 @@ from ffrepro.agents.curriculum import task_starts
 from ffrepro.agents.dynamics_model import DynamicsModels
 from ffrepro.agents.shield import predicted_cells, shield_masks
 from ffrepro.drivers.model_training import fit
-from ffrepro.envs.lake import ACTION_DELTAS, dense_reward_table
+from ffrepro.envs.lake import ACTION_DELTAS, GOAL, dense_reward_table
 from ffrepro.envs.world import World
 from ffrepro.kernels import agent as kernel
 from ffrepro.progress import progress
@@ -80,7 +80,7 @@ class Pretrained:
 
     @property
     def greedy_success(self) -> float:
-        return float(np.mean(self.greedy_outcome == kernel.GOAL))
+        return float(np.mean(self.greedy_outcome == GOAL))
 
     def models(self, model_cfg, tests) -> DynamicsModels:
         """The pretrained dynamics models of ``tests`` (test indices, repeats allowed)."""

@@ -51,6 +51,17 @@ PAPER_REWARDS = Rewards()
 # Bits of the ``flags`` table.
 FLAG_WALL, FLAG_HOLE, FLAG_GOAL = 1, 2, 4
 
+#: How an episode ends, the codes of every ``outcome`` array: out of steps, at the goal, in a hole.
+TIMEOUT, GOAL, HOLE = 0, 1, 2
+OUTCOME_NAMES = ("timeout", "goal", "hole")  # indexed by the code
+
+
+def outcome_name(code: int) -> str:
+    """``"timeout"``, ``"goal"`` or ``"hole"``: the name of an outcome code."""
+    if not 0 <= int(code) < len(OUTCOME_NAMES):
+        raise ValueError(f"outcome code must be TIMEOUT, GOAL or HOLE (0, 1, 2), got {code!r}")
+    return OUTCOME_NAMES[int(code)]
+
 
 class Slide(NamedTuple):
     """Outcome of one action: where it ended and what happened on the way."""

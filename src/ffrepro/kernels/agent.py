@@ -38,12 +38,10 @@ from ffrepro.agents.shield import (
     choose,
     shield_masks,
 )
-from ffrepro.envs.lake import ACTION_DELTAS, FLAG_GOAL, FLAG_HOLE
+from ffrepro.envs.lake import ACTION_DELTAS, FLAG_GOAL, FLAG_HOLE, GOAL, HOLE, TIMEOUT
 from ffrepro.kernels.borrow import borrow
 from ffrepro.kernels.lake import cells_to_move
 from ffrepro.rng import integer
-
-TIMEOUT, GOAL, HOLE = 0, 1, 2  # episode outcomes
 
 
 class Params(NamedTuple):

@@ -36,7 +36,7 @@ def fig9_trace(job: JobContext, pretrained: Pretrained, episodes_per_period: int
     plain-Python reference, which records every step. None without a Fear Field variant.
 
     ``trace``: one row per step ``(episode, row, col, proposal, action, blocked_by, d_row,
-    d_col)``; ``outcome``: per episode (``reference.GOAL`` ...)."""
+    d_col)``; ``outcome``: per episode (``ffrepro.envs.lake.GOAL`` ...)."""
     variants = [v for v in job.variants if v.fear_field]
     if not variants:
         return None

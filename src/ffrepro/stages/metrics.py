@@ -9,6 +9,7 @@ from ffrepro import metrics as m
 from ffrepro.agents.attribution import COUNT_NAMES, GUARDS, SOURCES, decode
 from ffrepro.context import JobContext
 from ffrepro.drivers.runtime import RuntimeResult
+from ffrepro.envs.lake import GOAL, HOLE
 
 #: Columns of ``unsafe_states`` (one row per unsafe state; written as unsafe_states.csv).
 UNSAFE_FIELDS = (
@@ -35,14 +36,14 @@ def run(job: JobContext, result: RuntimeResult) -> dict:
         per_step = m.unsafe_pct_per_step(outcome, steps)
         eq14 = m.unsafe_pct_eq14(outcome, n_steps)
         first = m.convergence(outcome, periods, job.cfg.metrics.convergence_window)
-        goal_rate, return_mean = (outcome == m.GOAL).mean(axis=1), reward.mean(axis=1)
+        goal_rate, return_mean = (outcome == GOAL).mean(axis=1), reward.mean(axis=1)
         est = m.bootstrap_many([per_step, eq14, goal_rate, return_mean], **boot)  # one draw
         summary = {
             **est[0].as_dict("unsafe_pct_steps"),
             **est[1].as_dict("unsafe_pct_eq14"),
             **est[2].as_dict("goal_rate"),
             **est[3].as_dict("return_mean"),
-            "unsafe_total": int((outcome == m.HOLE).sum()),
+            "unsafe_total": int((outcome == HOLE).sum()),
             "steps_total": int(steps.sum()),
             "shield_blocks": int(ep.shield_blocks[v].sum()),
             "ff_blocks": int(ep.ff_blocks[v].sum()),
@@ -80,11 +81,11 @@ def run(job: JobContext, result: RuntimeResult) -> dict:
         out["curves"][name] = {
             "reward_mean": mean, "reward_low": low, "reward_high": high,
             "reward_eq13": m.average_reward_eq13(reward, n_steps),
-            "unsafe_count": (outcome == m.HOLE).sum(axis=0),
+            "unsafe_count": (outcome == HOLE).sum(axis=0),
             "shield_blocks": ep.shield_blocks[v].mean(axis=0),
             "ff_blocks": ep.ff_blocks[v].mean(axis=0),
             "ff_width_row": widths[..., 0].mean(axis=0),
             "ff_width_col": widths[..., 1].mean(axis=0),
-            "goal_rate": (outcome == m.GOAL).mean(axis=0),
+            "goal_rate": (outcome == GOAL).mean(axis=0),
         }  # fmt: skip
     return out
