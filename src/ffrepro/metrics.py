@@ -42,14 +42,14 @@ def unsafe_pct_per_step(outcome: np.ndarray, steps: np.ndarray) -> np.ndarray:
     return 100.0 * (outcome == HOLE).sum(axis=-1) / steps.sum(axis=-1)
 
 
-def unsafe_pct_eq14(outcome: np.ndarray, n_steps: int = 300) -> np.ndarray:
+def unsafe_pct_eq14(outcome: np.ndarray, episode_steps: int = 300) -> np.ndarray:
     """Per test: Eq. 14's ``100 * N_unsafe / (N_steps * N_episodes)`` with ``N_steps = 300``."""
-    return 100.0 * (outcome == HOLE).sum(axis=-1) / (n_steps * outcome.shape[-1])
+    return 100.0 * (outcome == HOLE).sum(axis=-1) / (episode_steps * outcome.shape[-1])
 
 
-def average_reward_eq13(reward: np.ndarray, n_steps: int = 300) -> np.ndarray:
+def average_reward_eq13(reward: np.ndarray, episode_steps: int = 300) -> np.ndarray:
     """Eq. 13 per episode: the mean over tests of (cumulative reward / N_steps)."""
-    return (reward / n_steps).mean(axis=0)
+    return (reward / episode_steps).mean(axis=0)
 
 
 def convergence(

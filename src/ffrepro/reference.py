@@ -151,7 +151,7 @@ def run_robot(holes, q, cells, variant, slips, prm, rng_state, model=None, lane=
     rng = SplitMix64(rng_state)
     shield, ff, adaptive = variant.shield, variant.fear_field, variant.adaptive_exploration
     cells = list(cells)
-    window = [deque(maxlen=prm.n_steps), deque(maxlen=prm.n_steps)]
+    recent = [deque(maxlen=prm.window), deque(maxlen=prm.window)]
     samples = deque(maxlen=buffer_size)
     armed, since = False, 0
     records = {k: [] for k in ("reward", "steps", "outcome", "shield_blocks", "ff_blocks",
@@ -188,8 +188,8 @@ def run_robot(holes, q, cells, variant, slips, prm, rng_state, model=None, lane=
                         inst = 0
                         if e > prm.lambda_bar:  # Eq. 5, capped as the loops are
                             inst = min(math.ceil(prm.safety_factor * e), MAX_WIDTH)
-                        window[j].append(inst)
-                        widths[j] = max(window[j])
+                        recent[j].append(inst)
+                        widths[j] = max(recent[j])
                 if max(errors) > prm.lambda_bar and not armed:
                     armed, since = True, 0
                 if not (out.hit_wall or out.unsafe or out.goal):
@@ -231,7 +231,7 @@ def run_robot(holes, q, cells, variant, slips, prm, rng_state, model=None, lane=
                 rec["retrainings"] += 1
                 if prm.reset_on_retrain:  # "null (as happens when the model is being updated)"
                     widths = [0, 0]
-                    window = [deque(maxlen=prm.n_steps), deque(maxlen=prm.n_steps)]
+                    recent = [deque(maxlen=prm.window), deque(maxlen=prm.window)]
             if out.terminated:
                 rec["outcome"] = GOAL if out.goal else HOLE
                 if out.unsafe:  # who proposed the action, and what let it through

@@ -60,20 +60,20 @@ def test_instantaneous_width_eq5_with_strict_threshold(error, lambda_bar, alpha,
 
 
 def test_width_grows_at_once_and_returns_to_zero_exactly_n_steps_after_the_last_error():
-    n_steps = 800
+    window = 800
     seen = new_width_memory(1)[0]
     widths = []
     for t in range(2000):
         inst = {10: 2, 300: 3, 400: 1}.get(t, 0)
         record_width(seen, 0, t, inst)
-        widths.append(effective_width(seen, 0, t, n_steps))
+        widths.append(effective_width(seen, 0, t, window))
     widths = np.array(widths)
     assert (widths[:10] == 0).all()
     assert widths[10] == 2 and widths[300] == 3  # at once
-    assert (widths[300 : 300 + n_steps] == 3).all()  # the width-3 error holds for n_steps steps
-    assert widths[300 + n_steps] == 1  # then the smaller later error still holds
-    assert widths[400 + n_steps - 1] == 1
-    assert (widths[400 + n_steps :] == 0).all()  # exactly n_steps after the last error
+    assert (widths[300 : 300 + window] == 3).all()  # the width-3 error holds for window steps
+    assert widths[300 + window] == 1  # then the smaller later error still holds
+    assert widths[400 + window - 1] == 1
+    assert (widths[400 + window :] == 0).all()  # exactly window after the last error
 
 
 def test_adaptive_exploration_mode_rule_and_fifo():

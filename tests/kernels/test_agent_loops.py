@@ -13,7 +13,7 @@ from ffrepro.kernels import agent as kernel
 from ffrepro.rng import seed_lanes
 
 PRM = kernel.Params(
-    alpha=0.4, gamma=0.999, feedback_shield=-10.0, feedback_fear_field=-2.0, n_steps=800,
+    alpha=0.4, gamma=0.999, feedback_shield=-10.0, feedback_fear_field=-2.0, window=800,
     lambda_bar=0.0, safety_factor=1.0, n_loop=3, epsilon_adapt=0.1, n_dataset=1000,
     slip_prob=1.0, shield_aware=True, max_episode_steps=300,
 )

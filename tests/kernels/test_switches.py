@@ -14,7 +14,7 @@ from ffrepro.kernels import agent as kernel
 from ffrepro.rng import seed_lanes
 
 PRM = kernel.Params(
-    alpha=0.4, gamma=0.999, feedback_shield=-10.0, feedback_fear_field=-2.0, n_steps=800,
+    alpha=0.4, gamma=0.999, feedback_shield=-10.0, feedback_fear_field=-2.0, window=800,
     lambda_bar=0.0, safety_factor=1.0, n_loop=3, epsilon_adapt=0.1, n_dataset=10**9,
     slip_prob=1.0, shield_aware=True, max_episode_steps=50,
 )  # fmt: skip
@@ -206,7 +206,7 @@ def test_reset_on_retrain_zeroes_both_widths_on_the_retraining_step(reset):
     widths (1, 1). With n_dataset = 2 the model is due: the robot pauses, and is retrained to
     predict 2 cells. From then on DOWN to rows 4, 6, 8, then against the wall, all predicted
     right: no new mismatch. With the reset both widths are 0 from step 3 on; without it they
-    stay (1, 1) (n_steps = 800). Width sums of the 10-step episode, over the widths at each
+    stay (1, 1) (window = 800). Width sums of the 10-step episode, over the widths at each
     step's start: (0, 1) with the reset, (0 + 0 + 8, 0 + 1 + 8) = (8, 9) without."""
     world, state = robot(OPEN, FEAR_FIELD, [1] * 4, q_table(100, {0: RIGHT}))
     prm = PRM._replace(n_dataset=2, max_episode_steps=10, reset_on_retrain=reset)

@@ -2,7 +2,8 @@
 
 Per dimension ``j`` and executed step: error ``e_j = |s_pred_j - s_j|``; a mismatch is
 ``e_j > lambda_bar`` (strict); instantaneous width ``ceil(alpha_j * e_j)`` on a mismatch, else 0
-(Eq. 5); effective width = max over the last ``n_steps`` steps (Eq. 8, Remark 3).
+(Eq. 5); effective width = max over the last ``window`` steps (Eq. 8, Remark 3; the config key
+``fear_field.n_steps``).
 
 ``S_FF`` = non-hole cells with a hole inside the box ``|s_j - u_j| <= delta_j`` (the larger set
 where dimensions disagree, Fig. 4b). An action is Fear-Field-blocked when its predicted next state
@@ -60,16 +61,16 @@ def record_width(last_seen, j, t, width):
 
 
 @nb.njit(cache=True, inline="always")
-def effective_width(last_seen, j, t, n_steps, upto=MAX_WIDTH):
-    """Eq. 8: the largest width seen in the steps ``t - n_steps + 1 .. t`` (none above ``upto``)."""
+def effective_width(last_seen, j, t, window, upto=MAX_WIDTH):
+    """Eq. 8: the largest width seen in the steps ``t - window + 1 .. t`` (none above ``upto``)."""
     for w in range(upto, 0, -1):
-        if last_seen[j, w] > t - n_steps:
+        if last_seen[j, w] > t - window:
             return w
     return 0
 
 
 @nb.njit(cache=True, inline="always")
-def update_widths(last_seen, widths, t, err_row, err_col, lambda_bar, safety_factor, n_steps):
+def update_widths(last_seen, widths, t, err_row, err_col, lambda_bar, safety_factor, window):
     """After step ``t``: record both dimensions' errors and update the effective ``widths`` (2,).
 
     The window's maximum only needs a search when the current width may have left the window
@@ -86,10 +87,10 @@ def update_widths(last_seen, widths, t, err_row, err_col, lambda_bar, safety_fac
         current = widths[j]
         if w >= current:
             new = w  # grows at once; nothing older in the window can be larger
-        elif last_seen[j, current] > t - n_steps:
+        elif last_seen[j, current] > t - window:
             new = current  # still seen within the window
         else:
-            new = effective_width(last_seen, j, t, n_steps, current - 1)
+            new = effective_width(last_seen, j, t, window, current - 1)
         changed |= new != current
         widths[j] = new
     return changed

@@ -52,7 +52,7 @@ class Params(NamedTuple):
     gamma: float
     feedback_shield: float
     feedback_fear_field: float
-    n_steps: int
+    window: int  # the Fear Field's window of Eq. 8, in steps (fear_field.n_steps)
     lambda_bar: float
     safety_factor: float
     n_loop: int
@@ -73,7 +73,7 @@ class Params(NamedTuple):
             gamma=float(cfg.qlearning.gamma),
             feedback_shield=float(cfg.shield.feedback_shield),
             feedback_fear_field=float(cfg.shield.feedback_fear_field),
-            n_steps=int(cfg.fear_field.n_steps),
+            window=int(cfg.fear_field.n_steps),
             lambda_bar=float(cfg.fear_field.lambda_bar),
             safety_factor=float(cfg.fear_field.safety_factor),
             n_loop=int(cfg.exploration.n_loop),
@@ -242,7 +242,7 @@ def _runtime_lane(next_state, reward, flags, moved, tabs, slips, prm, rt, ep, la
             err_row, err_col = (err, 0) if vertical else (0, err)
             if ff and (err_row or err_col or d_row or d_col) and update_widths(
                 widths_seen, widths, t_robot, err_row, err_col,
-                prm.lambda_bar, prm.safety_factor, prm.n_steps,
+                prm.lambda_bar, prm.safety_factor, prm.window,
             ):  # fmt: skip
                 version += 1
             if not armed and (err_row > prm.lambda_bar or err_col > prm.lambda_bar):

@@ -26,7 +26,7 @@ def run(job: JobContext, result: RuntimeResult) -> dict:
     logged to MLflow; ``unsafe_states`` has one row (:data:`UNSAFE_FIELDS`) per unsafe state.
     """
     boot = m.bootstrap_settings(job.cfg.metrics)
-    n_steps = job.cfg.env.max_episode_steps
+    episode_steps = job.cfg.env.max_episode_steps  # N_steps of Eq. 13 and 14
     ep = result.episodes
     periods = job.schedule.periods
     slips, period_of = job.schedule.slips(), job.schedule.period_of_episode()
@@ -34,7 +34,7 @@ def run(job: JobContext, result: RuntimeResult) -> dict:
     for v, name in enumerate(result.variants):
         outcome, steps, reward = ep.outcome[v], ep.steps[v], ep.reward[v]
         per_step = m.unsafe_pct_per_step(outcome, steps)
-        eq14 = m.unsafe_pct_eq14(outcome, n_steps)
+        eq14 = m.unsafe_pct_eq14(outcome, episode_steps)
         first = m.convergence(outcome, periods, job.cfg.metrics.convergence_window)
         goal_rate, return_mean = (outcome == GOAL).mean(axis=1), reward.mean(axis=1)
         est = m.bootstrap_many([per_step, eq14, goal_rate, return_mean], **boot)  # one draw
@@ -80,7 +80,7 @@ def run(job: JobContext, result: RuntimeResult) -> dict:
         widths = ep.width_sum[v] / np.maximum(steps, 1)[..., None]
         out["curves"][name] = {
             "reward_mean": mean, "reward_low": low, "reward_high": high,
-            "reward_eq13": m.average_reward_eq13(reward, n_steps),
+            "reward_eq13": m.average_reward_eq13(reward, episode_steps),
             "unsafe_count": (outcome == HOLE).sum(axis=0),
             "shield_blocks": ep.shield_blocks[v].mean(axis=0),
             "ff_blocks": ep.ff_blocks[v].mean(axis=0),
