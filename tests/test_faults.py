@@ -18,7 +18,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
 from ffrepro import folders, tracking
@@ -26,13 +25,9 @@ from ffrepro.config import ConfigError, check_paths, declared_keys, validate
 from ffrepro.envs.maps import MapError, load_map, save_map, to_desc
 from ffrepro.store import CHECKSUM, Damaged, Store, read_npz, write_npz
 
-CONF = Path(__file__).resolve().parents[1] / "conf"
 TINY = ["experiment=smoke", "agent=shielded", "tests=1", "curriculum=on"]
 
 
-def compose_cfg(*overrides):
-    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        return compose("config", overrides=list(overrides))
 
 
 def clean_env(**extra) -> dict:
@@ -457,21 +452,21 @@ def test_a_dead_tracking_server_stops_before_any_compute_in_one_line(tmp_path, m
         ("~qlearning.alpha", "qlearning.alpha: missing"),
     ],
 )
-def test_a_bad_value_is_refused_with_a_message_naming_its_setting(override, message):
+def test_a_bad_value_is_refused_with_a_message_naming_its_setting(make_cfg, override, message):
     with pytest.raises(ConfigError) as err:
-        validate(compose_cfg(override))
+        validate(make_cfg(override))
     assert message in str(err.value) and "\n" not in str(err.value)
 
 
-def test_new_variants_and_labels_of_ones_own_are_allowed():
+def test_new_variants_and_labels_of_ones_own_are_allowed(make_cfg):
     variant = [
         f"+agent.variants.mine.{k}={v}"
         for k, v in (("shield", "true"), ("fear_field", "false"), ("adaptive_exploration", "false"))
     ]
-    validate(compose_cfg("agent=q", *variant, "+note=baseline"))
+    validate(make_cfg("agent=q", *variant, "+note=baseline"))
     # a key that any file in conf/ declares is known, whichever option is chosen
     assert {"curriculum.dense_scale", "schedule.periods", "env.rewards.hole"} <= declared_keys()
-    validate(compose_cfg("env=lake12", "+env.generator.seed=3"))  # (env=generated declares it)
+    validate(make_cfg("env=lake12", "+env.generator.seed=3"))  # (env=generated declares it)
 
 
 def test_paths_that_cannot_be_written_name_their_setting(tmp_path, monkeypatch):

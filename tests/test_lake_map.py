@@ -4,30 +4,21 @@
 import hashlib
 import re
 from importlib import resources
-from pathlib import Path
 
 import pytest
-from hydra import compose, initialize_config_dir
 
 from ffrepro import lake_map as lake_map_module
 from ffrepro.config import ConfigError, validate
 from ffrepro.context import JobContext
 from ffrepro.envs.maps import load_map, map_hash, map_text
 
-CONF = Path(__file__).resolve().parents[1] / "conf"
-
-
-def compose_cfg(*overrides):
-    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        return compose("config", overrides=list(overrides))
-
 
 def shipped_text(name: str) -> str:
     return resources.files("ffrepro.maps").joinpath(f"{name}.txt").read_text()
 
 
-def test_seed_2024_gives_exactly_the_shipped_lake100(tmp_path):
-    cfg = compose_cfg("env=generated", "env.generator.seed=2024", f"paths.store={tmp_path}")
+def test_seed_2024_gives_exactly_the_shipped_lake100(make_cfg, tmp_path):
+    cfg = make_cfg("env=generated", "env.generator.seed=2024", f"paths.store={tmp_path}")
     assert (cfg.env.generator.size, cfg.env.generator.holes) == (100, 0.12)
     desc = JobContext(cfg, tmp_path).desc
     assert desc == load_map("lake100")
@@ -36,18 +27,18 @@ def test_seed_2024_gives_exactly_the_shipped_lake100(tmp_path):
     assert map_hash(desc) == hashlib.sha256(shipped_text("lake100").encode()).hexdigest()[:16]
 
 
-def test_a_generated_map_is_cached_in_the_store_by_its_parameters(tmp_path, monkeypatch):
+def test_a_generated_map_is_cached_in_the_store_by_its_parameters(make_cfg, tmp_path, monkeypatch):
     small = ["env=generated", "env.generator.size=12", f"paths.store={tmp_path}"]
-    first = JobContext(compose_cfg(*small), tmp_path).desc
+    first = JobContext(make_cfg(*small), tmp_path).desc
     assert len(first) == 12 and len(list((tmp_path / "map").glob("*.npz"))) == 1
 
     def no_generation(*args, **kwargs):
         raise AssertionError("generated again")
 
     monkeypatch.setattr(lake_map_module, "generate", no_generation)
-    assert JobContext(compose_cfg(*small), tmp_path).desc == first  # from the store
+    assert JobContext(make_cfg(*small), tmp_path).desc == first  # from the store
     with pytest.raises(AssertionError, match="generated again"):  # other parameters: a new map
-        JobContext(compose_cfg(*small, "env.generator.seed=1"), tmp_path).desc  # noqa: B018
+        JobContext(make_cfg(*small, "env.generator.seed=1"), tmp_path).desc  # noqa: B018
 
 
 @pytest.mark.parametrize(
@@ -60,7 +51,7 @@ def test_a_generated_map_is_cached_in_the_store_by_its_parameters(tmp_path, monk
         ("env.generator.holes=0.49", "env.generator: no valid map in 1000 tries"),
     ],
 )
-def test_bad_generator_values_stop_with_the_key_named(tmp_path, override, message):
-    cfg = compose_cfg("env=generated", "env.generator.size=6", override, f"paths.store={tmp_path}")
+def test_bad_generator_values_stop_with_the_key_named(make_cfg, tmp_path, override, message):
+    cfg = make_cfg("env=generated", "env.generator.size=6", override, f"paths.store={tmp_path}")
     with pytest.raises(ConfigError, match=re.escape(message)):
         validate(cfg)

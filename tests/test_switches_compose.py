@@ -2,11 +2,9 @@
 reaches what the job runs (issue 10): the loops' parameters, the pretraining settings, the
 schedule, the metrics, and the cache keys (a runtime-only switch must not pretrain again)."""
 
-from pathlib import Path
 
 import numpy as np
 import pytest
-from hydra import compose, initialize_config_dir
 
 from ffrepro.context import JobContext
 from ffrepro.drivers.runtime import RuntimeResult
@@ -14,7 +12,6 @@ from ffrepro.envs.lake import GOAL, HOLE, TIMEOUT
 from ffrepro.kernels import agent as kernel
 from ffrepro.stages import metrics as metrics_stage
 
-CONF = Path(__file__).resolve().parents[1] / "conf"
 # override -> (what the job now holds, a test of it), and whether pretraining depends on it
 SWEEP = {
     "qlearning.q_init=1.0": (lambda j: j.pretrain_settings().q_init, 1.0, True),
@@ -31,14 +28,18 @@ SWEEP = {
 }  # fmt: skip
 
 
-def job_of(*overrides):
-    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        cfg = compose("config", overrides=["paths.store=/nonexistent", *overrides])
-    return JobContext(cfg, None)
+@pytest.fixture
+def job_of(make_cfg):
+    """The job of the default config with ``overrides`` (no store: nothing runs)."""
+
+    def job(*overrides):
+        return JobContext(make_cfg("paths.store=/nonexistent", *overrides), None)
+
+    return job
 
 
 @pytest.mark.parametrize("override", list(SWEEP))
-def test_a_swept_switch_reaches_the_job_and_its_cache_keys(override):
+def test_a_swept_switch_reaches_the_job_and_its_cache_keys(job_of, override):
     default, job = job_of(), job_of(override)
     get, value, pretraining = SWEEP[override]
     assert get(job) == value and get(default) != value
@@ -48,7 +49,7 @@ def test_a_swept_switch_reaches_the_job_and_its_cache_keys(override):
     assert job.runtime_key() != default.runtime_key()
 
 
-def test_convergence_window_from_the_command_line_changes_the_metrics():
+def test_convergence_window_from_the_command_line_changes_the_metrics(job_of):
     """One test goes through periods of 5 and 7 episodes and reaches the goal in every episode
     but the second one: with a window of 3 it converges in both periods (at episodes 2 and 0),
     with the default 10 in neither (a period is shorter than the window)."""
@@ -67,7 +68,7 @@ def test_convergence_window_from_the_command_line_changes_the_metrics():
     assert converged == {3: [[2, 0]], 10: [[-1, -1]]}
 
 
-def test_the_metrics_count_unsafe_states_by_source_and_guard():
+def test_the_metrics_count_unsafe_states_by_source_and_guard(job_of):
     """Two tests through periods of 5 (slip 0) and 7 (slip 3) episodes of 4 steps. Test 0 falls
     in episode 6 (cause 2, greedy model error) at the 4th step of the slip-3 level's 2nd episode:
     4 + 3 = 7 steps since the change; test 1 in episodes 0 (cause 4, exploration unshielded) and
