@@ -148,3 +148,10 @@ def test_rng_imports_no_subpackage():
     """The random numbers are a leaf: only the package's own ``__init__`` (the Numba cache)."""
     graph = import_graph(SRC)
     assert "rng" in graph and graph["rng"] <= {"ffrepro"}
+
+
+def test_the_rules_loops_and_drivers_draw_no_progress_bars():
+    """Progress reaches the drivers as a callback (``on_chunk``, ``on_round``): the bars (and the
+    Hydra job they name) belong to the stages."""
+    graph = import_graph(SRC)
+    assert [p for p in ("agents", "kernels", "drivers") if "progress" in graph[p]] == []

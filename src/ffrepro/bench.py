@@ -108,9 +108,9 @@ def bench_agents(
     out: dict[str, float] = {}
     # warm-up compile on a tiny problem
     small = PretrainSettings(**{**settings.__dict__, "episodes": 20, "n_e": 1, "tasks": 5})
-    pretrain(world, small, prm, cfg.model, seeds[:1], quiet=True)
+    pretrain(world, small, prm, cfg.model, seeds[:1])
 
-    runs = [pretrain(world, settings, prm, cfg.model, seeds, quiet=True) for _ in range(repeat)]
+    runs = [pretrain(world, settings, prm, cfg.model, seeds) for _ in range(repeat)]
     pre = runs[0]
     out |= _lane_steps_per_s(
         "pretrain", [run.steps for run in runs], [run.loop_call_seconds for run in runs]

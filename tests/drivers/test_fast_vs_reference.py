@@ -45,7 +45,10 @@ def test_pretraining_matches_reference(make_cfg, curriculum, map_seed):
     settings = PretrainSettings.from_config(cfg.curriculum, cfg.model, cfg.qlearning)
     prm = Params.from_config(cfg)
     seeds = np.random.SeedSequence(7).spawn(2)
-    fast = pretrain(world, settings, prm, cfg.model, seeds, quiet=True, chunk_steps=17)
+    done = []  # the progress reported after each call of the compiled loop
+    fast = pretrain(world, settings, prm, cfg.model, seeds, on_chunk=done.append, chunk_steps=17)
+    assert len(done) > 1 and done == sorted(done)  # 17 steps a call: many calls, never back
+    assert 0 <= done[0] and done[-1] <= 2 * settings.episodes  # episodes ended, of both tests
     models = DynamicsModels(2, [0, 0], epochs=cfg.model.epochs)
     models.load_state_dict(fast.model_state)
     shaping = dense_reward_table(settings.dense_reward, world.holes, world.goal, prm.gamma)
@@ -84,7 +87,7 @@ def test_runtime_matches_reference(make_cfg, map_seed, slip_prob, switches):
     settings = PretrainSettings.from_config(cfg.curriculum, cfg.model, cfg.qlearning)
     prm = Params.from_config(cfg)
     seeds = np.random.SeedSequence(11).spawn(2)
-    pre = pretrain(world, settings, prm, cfg.model, seeds, quiet=True)
+    pre = pretrain(world, settings, prm, cfg.model, seeds)
     variants = variants_from_config(cfg.agent.variants)
     slips = np.repeat([0, 3, 0, 1, 2], 6)
     fast = adapt(world, pre, variants, slips, prm, cfg.model, cfg.exploration.k_b, seeds)

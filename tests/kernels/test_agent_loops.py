@@ -124,7 +124,7 @@ def test_after_retraining_the_model_predicts_the_new_slip(make_cfg):
     seeds = np.random.SeedSequence(3).spawn(2)
     prm = kernel.Params.from_config(cfg)
     settings = PretrainSettings.from_config(cfg.curriculum, cfg.model, cfg.qlearning)
-    pre = pretrain(world, settings, prm, cfg.model, seeds, quiet=True)
+    pre = pretrain(world, settings, prm, cfg.model, seeds)
     slips = np.full(150, 2)
     result = adapt(world, pre, [Variant("shielded", True, False, False)], slips, prm, cfg.model,
                    20, seeds)

@@ -20,7 +20,6 @@ from ffrepro.drivers.model_training import fit
 from ffrepro.envs.lake import ACTION_DELTAS, GOAL, dense_reward_table
 from ffrepro.envs.world import World
 from ffrepro.kernels import agent as kernel
-from ffrepro.progress import progress
 from ffrepro.rng import child, lane_seed
 
 # Random streams derived from each test's seed (ffrepro.rng.child).
@@ -142,10 +141,14 @@ def pretrain(
     prm: kernel.Params,
     model_cfg,
     test_seeds: list[np.random.SeedSequence],
-    quiet: bool = False,
+    on_chunk=None,
     chunk_steps: int = 20_000,
 ) -> Pretrained:
-    """Pretrain one Q-table per test; ``chunk_steps`` only sets how often the progress bar moves."""
+    """Pretrain one Q-table per test.
+
+    ``on_chunk(episodes_done)`` (over all tests) is called after every call of the compiled loop,
+    which runs at most ``chunk_steps`` steps per lane (progress reporting; the results do not
+    depend on either)."""
     n_tests, n_states, n_envs = len(test_seeds), world.n_states, settings.num_envs
     models = fit_given_models(world, test_seeds, model_cfg, settings.given_model_samples)
     cells = np.stack([predicted_cells(t) for t in models.displacement_table()])
@@ -171,23 +174,20 @@ def pretrain(
     for lane in range(n_tests):
         shield_masks(world.safety, cells[lane], state.shield_mask[lane])
     lake = world.lake
-    ended, call_seconds = 0, []
-    with progress(total=n_tests * n_ep, desc="pretrain episodes", disable=quiet) as bar:
-        while True:
-            start = time.perf_counter()
-            with numba.parallel_chunksize(1):  # lanes differ in length: one at a time
-                unfinished = kernel.pretrain_steps(
-                    lake.next_state, lake.reward, lake.flags, before, after, prm, n_ep,
-                    offsets, starts, settings.n_e, settings.epsilon, settings.epsilon_decay,
-                    state, reward, steps, outcome, epsilon, chunk_steps,
-                )  # fmt: skip
-            call_seconds.append(time.perf_counter() - start)
-            if not unfinished:
-                break
-            now = int(np.minimum(state.next_episode - n_envs, n_ep).clip(0).sum())
-            bar.update(now - ended)
-            ended = now
-        bar.update(n_tests * n_ep - ended)
+    call_seconds = []
+    while True:
+        start = time.perf_counter()
+        with numba.parallel_chunksize(1):  # lanes differ in length: one at a time
+            unfinished = kernel.pretrain_steps(
+                lake.next_state, lake.reward, lake.flags, before, after, prm, n_ep,
+                offsets, starts, settings.n_e, settings.epsilon, settings.epsilon_decay,
+                state, reward, steps, outcome, epsilon, chunk_steps,
+            )  # fmt: skip
+        call_seconds.append(time.perf_counter() - start)
+        if not unfinished:
+            break
+        if on_chunk:
+            on_chunk(int(np.minimum(state.next_episode - n_envs, n_ep).clip(0).sum()))
     greedy = kernel.greedy_rollouts(
         lake.next_state,
         lake.flags,

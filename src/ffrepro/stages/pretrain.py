@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from ffrepro.context import JobContext
 from ffrepro.drivers.pretraining import Pretrained, PretrainSettings, pretrain
+from ffrepro.progress import progress
 
 
 def load(job: JobContext, settings: PretrainSettings | None = None) -> Pretrained | None:
@@ -26,8 +27,12 @@ def run(job: JobContext, settings: PretrainSettings | None = None) -> tuple[Pret
         stored = load(job, settings)
         if stored is not None:
             return stored, True
-        result = pretrain(
-            job.world, settings, job.params, job.cfg.model, job.test_seeds, quiet=job.quiet
-        )
+        total = len(job.test_seeds) * settings.episodes
+        with progress(total, "pretrain episodes", disable=job.quiet) as bar:
+            result = pretrain(
+                job.world, settings, job.params, job.cfg.model, job.test_seeds,
+                on_chunk=lambda done: bar.update(done - bar.n),
+            )  # fmt: skip
+            bar.update(total - bar.n)
         job.store.save("pretrain", key, result.to_arrays(), {"settings": settings.__dict__})
         return result, False
