@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -26,8 +27,20 @@ from ffrepro.store import write_npz
 FIG9_SLIPS = (0, 1, 0, 2, 0, 3)  # the trace run's periods (docs/deviations.md)
 
 
-def fig8_label(curriculum: bool, dense_reward: str) -> str:
-    return "with CL" if curriculum else f"without CL, dense reward {dense_reward}"
+class Pretraining(NamedTuple):
+    """One pretraining of the job (Fig. 8): visits per cell summed over tests, greedy success."""
+
+    visits: np.ndarray
+    greedy_success: float
+
+
+def fig8_arrays(pretraining: dict[str, Pretraining]) -> dict[str, np.ndarray]:
+    """``fig8.npz``'s arrays: ``visits|<form>`` and ``success|<form>`` per dense-reward form."""
+    arrays = {}
+    for form, p in pretraining.items():
+        arrays[f"visits|{form}"] = p.visits
+        arrays[f"success|{form}"] = np.array(p.greedy_success)
+    return arrays
 
 
 def fig9_trace(job: JobContext, pretrained: Pretrained, episodes_per_period: int) -> dict | None:
@@ -71,16 +84,9 @@ def run(
             if form not in forms:
                 forms[form], cached = pretrain_stage.run(job, job.pretrain_settings(form))
                 seconds["fig8_pretrain_loop_seconds"] += 0.0 if cached else forms[form].loop_seconds
-    arrays = {}
-    panels = []
-    for form, result in forms.items():
-        label = fig8_label(on, form)
-        visits = result.visits.sum(axis=0)
-        arrays[f"visits|{label}"] = visits
-        arrays[f"success|{label}"] = np.array(result.greedy_success)
-        panels.append((f"{label}\ngreedy success {result.greedy_success:.0%}",
-                       plots.visit_heatmap(visits, job.world.holes)))  # fmt: skip
-    write_npz(job.out_dir / "fig8.npz", arrays)
+    pretraining = {form: Pretraining(result.visits.sum(axis=0), result.greedy_success)
+                   for form, result in forms.items()}  # fmt: skip
+    write_npz(job.out_dir / "fig8.npz", fig8_arrays(pretraining))
     start = time.perf_counter()
     fig9 = fig9_trace(job, pretrained, job.cfg.report.fig9_episodes_per_period) if on else None
     if fig9 is not None:
@@ -91,8 +97,10 @@ def run(
         for name, curves in metrics["curves"].items() for metric, values in curves.items()
     })  # fmt: skip
     heat = plots.heatmaps(
-        panels, job.out_dir / "pretrain_heatmap.png", "Visits during pretraining (Fig. 8)"
-    )
+        [(f"{plots.pretraining_label(on, form)}\ngreedy success {p.greedy_success:.0%}",
+          plots.visit_heatmap(p.visits, job.world.holes)) for form, p in pretraining.items()],
+        job.out_dir / "pretrain_heatmap.png", "Visits during pretraining (Fig. 8)",
+    )  # fmt: skip
     curriculum = "with CL" if on else "without CL"
     rewards = plots.reward_curves(
         [(variant_label(name), [(curriculum, curves, "-")])
