@@ -6,6 +6,7 @@ import pytest
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
+from ffrepro.context import JobContext
 from ffrepro.results import JobData
 
 os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")  # as the CLI sets it (ffrepro.__main__)
@@ -22,6 +23,17 @@ def make_cfg():
             return compose("config", overrides=list(overrides))
 
     return make
+
+
+@pytest.fixture
+def job_of(make_cfg):
+    """``job_of(*overrides)``: the :class:`~ffrepro.context.JobContext` of the config with
+    ``overrides`` (no store: nothing runs)."""
+
+    def job(*overrides):
+        return JobContext(make_cfg("paths.store=/nonexistent", *overrides), None)
+
+    return job
 
 
 # Hand-made jobs of a sweep (ffrepro.results.JobData), for the report's bookkeeping and tables.
