@@ -22,6 +22,10 @@ from ffrepro.store import Store, key_of
 
 @dataclass
 class JobContext:
+    """What the stages of one job share, built from its config when first asked for: the lake
+    (``world``), the loops' ``params``, the ``schedule``, the ``variants``, the tests' seeds, the
+    result store and its keys. It runs nothing: the stages do."""
+
     cfg: DictConfig
     out_dir: Path
     quiet: bool = False

@@ -1,8 +1,8 @@
-"""Per-lane random numbers for the compiled loops: SplitMix64 (Steele et al., 2014).
+"""Per-lane random numbers for the rules and the compiled loops: SplitMix64 (Steele et al., 2014).
 
 Each lane owns one ``uint64`` state, so a lane's results do not depend on how many lanes run, in
 which order, or on how many threads. :func:`seed_lanes` derives the states from NumPy's
-``SeedSequence``.
+``SeedSequence``. A primitive below every other part: it imports none of them.
 """
 
 from __future__ import annotations

@@ -30,6 +30,7 @@ ADAM_EPS = 1e-8
 
 
 def as_int_array(a, name: str, ndim: int) -> np.ndarray:
+    """``a`` as an int64 array of ``ndim`` dimensions (else ``ValueError`` naming ``name``)."""
     arr = np.asarray(a)
     if arr.ndim != ndim:
         raise ValueError(f"{name} must be a {ndim}-d integer array, got shape {arr.shape}")
@@ -130,12 +131,14 @@ class DynamicsModels:
 
     # ------------------------------------------------------------------ validation
     def check_lanes(self, lanes) -> np.ndarray:
+        """``lanes`` as int64 indices of this object's lanes (else ``ValueError``)."""
         lanes = as_int_array(lanes, "lanes", 1)
         if lanes.size and (lanes.min() < 0 or lanes.max() >= self.n_lanes):
             raise ValueError(f"lane index out of range [0, {self.n_lanes}): {lanes.tolist()}")
         return lanes
 
     def check_samples(self, arr, name: str, n_batch: int) -> np.ndarray:
+        """``arr`` as finite float64 samples ``(n_batch, N, n_dims)`` (else ``ValueError``)."""
         a = np.asarray(arr)
         if a.ndim != 3 or a.shape[0] != n_batch or a.shape[2] != self.n_dims:
             raise ValueError(f"{name} must have shape ({n_batch}, N, {self.n_dims}), got {a.shape}")
