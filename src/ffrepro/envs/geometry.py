@@ -65,9 +65,7 @@ def safety_tables(holes: np.ndarray) -> SafetyTables:
     height, width = holes.shape
     hole_ahead, room_ahead = _rays(holes, ACTION_DELTAS)
     rows, cols = np.divmod(np.arange(height * width, dtype=np.int64), width)
-    return SafetyTables(
-        hole_ahead, room_ahead, holes_summed_area(holes), rows, cols, height, width
-    )
+    return SafetyTables(hole_ahead, room_ahead, holes_summed_area(holes), rows, cols, height, width)
 
 
 @nb.njit(cache=True, inline="always")
@@ -94,5 +92,3 @@ def fear_field_set(holes: np.ndarray, d_row: int, d_col: int) -> np.ndarray:
         for c in range(width):
             mask[r, c] = not holes[r, c] and box_has_hole(sat, r, c, d_row, d_col, height, width)
     return mask
-
-
