@@ -20,14 +20,16 @@ from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
 from ffrepro import source_hash, tracking
-from ffrepro.agents.pretraining import Pretrained
-from ffrepro.agents.runtime import RuntimeResult
+from ffrepro.context import JobContext
+from ffrepro.drivers.pretraining import Pretrained
+from ffrepro.drivers.runtime import RuntimeResult
+from ffrepro.envs.lake import GOAL
 from ffrepro.envs.maps import map_hash, map_text
-from ffrepro.job import Job
 from ffrepro.stages import metrics as metrics_stage
 from ffrepro.stages import pretrain as pretrain_stage
 from ffrepro.stages import runtime as runtime_stage
 from ffrepro.store import write_text
+from ffrepro.tables import write_csv
 from ffrepro.tracking import Logged
 
 PIPELINE = ("pretrain", "runtime", "metrics", "figures")
@@ -42,10 +44,11 @@ class Carried:
     metrics: dict | None = None
 
 
-Step = Callable[[Job, Carried], tuple[dict, Logged]]  # -> (summary.json entries, what to log)
+#: A step: ``(job, carried) -> (its entries of summary.json, what to log)``.
+Step = Callable[[JobContext, Carried], tuple[dict, Logged]]
 
 
-def setup_step(job: Job, _: Carried) -> tuple[dict, Logged]:
+def setup_step(job: JobContext, _: Carried) -> tuple[dict, Logged]:
     """The job's config, package versions and lake, as files and params."""
     out = job.out_dir
     files = [
@@ -57,19 +60,19 @@ def setup_step(job: Job, _: Carried) -> tuple[dict, Logged]:
     return {}, Logged(params=params, artifacts=[(path, None) for path in files])
 
 
-def pretrain_step(job: Job, carried: Carried) -> tuple[dict, Logged]:
+def pretrain_step(job: JobContext, carried: Carried) -> tuple[dict, Logged]:
     carried.pretrained, cached = pretrain_stage.run(job)
     p = carried.pretrained
     summary = {"greedy_success": p.greedy_success, "cached": cached, "loop_seconds": p.loop_seconds}
     stored = job.store.path("pretrain", job.pretrain_key(job.pretrain_settings()))
     metrics = {
         "pretrain/greedy_success": p.greedy_success,
-        "pretrain/goal_rate_last_100": float((p.outcome[:, -100:] == 1).mean()),
+        "pretrain/goal_rate_last_100": float((p.outcome[:, -100:] == GOAL).mean()),
     }
     return {"pretrain": summary}, Logged(metrics=metrics, artifacts=[(stored, "pretrain")])
 
 
-def _runtime_logged(job: Job, result: RuntimeResult) -> tuple[dict, Logged]:
+def _runtime_logged(job: JobContext, result: RuntimeResult) -> tuple[dict, Logged]:
     summary = {
         "retraining_rounds": result.retraining_rounds,
         "loop_seconds": result.loop_seconds,
@@ -80,29 +83,35 @@ def _runtime_logged(job: Job, result: RuntimeResult) -> tuple[dict, Logged]:
     return {"runtime": summary}, Logged(artifacts=[(stored, "runtime")])
 
 
-def runtime_step(job: Job, carried: Carried) -> tuple[dict, Logged]:
+def runtime_step(job: JobContext, carried: Carried) -> tuple[dict, Logged]:
     carried.result = runtime_stage.run(job, carried.pretrained)
     return _runtime_logged(job, carried.result)
 
 
-def stored_runtime_step(job: Job, carried: Carried) -> tuple[dict, Logged]:
+def stored_runtime_step(job: JobContext, carried: Carried) -> tuple[dict, Logged]:
     """The runtime results a metrics or figures stage run alone reads (loaded by run_job)."""
     return _runtime_logged(job, carried.result)
 
 
-def metrics_step(job: Job, carried: Carried) -> tuple[dict, Logged]:
+def metrics_step(job: JobContext, carried: Carried) -> tuple[dict, Logged]:
     carried.metrics = metrics_stage.run(job, carried.result)
-    return {"variants": carried.metrics["variants"]}, metrics_stage.to_log(job, carried.metrics)
+    logged = metrics_stage.to_log(job, carried.metrics)
+    unsafe_csv = job.out_dir / "unsafe_states.csv"  # (tables sit above the stages)
+    write_csv(carried.metrics["unsafe_states"], unsafe_csv, metrics_stage.UNSAFE_FIELDS)
+    logged.artifacts.append((unsafe_csv, None))
+    return {"variants": carried.metrics["variants"]}, logged
 
 
-def figures_step(job: Job, carried: Carried) -> tuple[dict, Logged]:
+def figures_step(job: JobContext, carried: Carried) -> tuple[dict, Logged]:
     from ffrepro.stages import figures as figures_stage  # matplotlib: only to draw
 
     paths, seconds = figures_stage.run(job, carried.pretrained, carried.metrics)
     return {"figures": seconds}, Logged(artifacts=[(path, "figures") for path in paths])
 
 
-def plan(job: Job, stages: tuple[str, ...], carried: Carried) -> tuple[tuple[str, ...], list[Step]]:
+def plan(
+    job: JobContext, stages: tuple[str, ...], carried: Carried
+) -> tuple[tuple[str, ...], list[Step]]:
     """The stages to run and their steps in order. A metrics or figures stage alone first loads
     the stored runtime results (a missing input stops before any compute); damaged ones (set
     aside) are computed again, so the runtime stage joins the plan."""
@@ -129,7 +138,7 @@ def run_job(cfg: DictConfig) -> dict:
     hydra_cfg = HydraConfig.get()
     out_dir = Path(hydra_cfg.runtime.output_dir)
     multirun = hydra_cfg.mode == RunMode.MULTIRUN
-    job = Job(cfg, out_dir)
+    job = JobContext(cfg, out_dir)
     stages = PIPELINE if cfg.stage == "all" else (cfg.stage,)
     curriculum = "on" if cfg.curriculum.enabled else "off"
     agent = hydra_cfg.runtime.choices.get("agent", "custom")

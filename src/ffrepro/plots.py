@@ -16,9 +16,8 @@ from cycler import cycler  # noqa: E402
 from matplotlib.colors import colorConverter, to_rgb  # noqa: E402
 
 from ffrepro.agents.variants import variant_label  # noqa: E402
-from ffrepro.envs.lake import ACTION_DELTAS  # noqa: E402
+from ffrepro.envs.lake import ACTION_DELTAS, GOAL, outcome_name  # noqa: E402
 from ffrepro.envs.schedule import SLIP_NAMES  # noqa: E402
-from ffrepro.kernels.agent import GOAL, HOLE, TIMEOUT  # noqa: E402
 from ffrepro.safety import fear_field_mask  # noqa: E402
 
 # seaborn's set_theme(style=...) (context "notebook", palette "deep", its color codes), written
@@ -223,7 +222,7 @@ def fig9(data: dict, holes: np.ndarray, path: Path) -> Path:
             ax.plot(c - c0 + 0.3 * dc, r - r0 + 0.3 * dr, "o", color="#2ca02c", ms=3)
         ax.plot(size - 1, size - 1, "*", color="gold", ms=14, mec="k")
         blocked = sum(1 for s in steps if s[5])
-        ends = {GOAL: "goal", HOLE: "hole", TIMEOUT: "timeout"}[int(outcome[episode])]
+        ends = outcome_name(outcome[episode])
         ax.set_title(
             f"slip {slip}, episode {episode % n + 1} of its period ({ends}): "
             f"delta up to ({d_row}, {d_col}), {len(steps)} steps, {blocked} blocked",

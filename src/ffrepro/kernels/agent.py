@@ -6,7 +6,7 @@ not depend on how lanes are grouped. Every agent rule called here lives in :mod:
 the lake's step and slip draw are in :mod:`ffrepro.kernels.lake`.
 
 The runtime loop pauses a lane when its model is due for retraining (method §3) and returns;
-:mod:`ffrepro.agents.runtime` trains all paused lanes together (and, with
+:mod:`ffrepro.drivers.runtime` trains all paused lanes together (and, with
 ``fear_field.reset_on_retrain``, zeroes their Fear Field widths) and calls the loop again. An
 episode that ends in a hole records, at that step only, where the unsafe state came from
 (:mod:`ffrepro.agents.attribution`).
@@ -38,12 +38,10 @@ from ffrepro.agents.shield import (
     choose,
     shield_masks,
 )
-from ffrepro.envs.lake import ACTION_DELTAS, FLAG_GOAL, FLAG_HOLE
+from ffrepro.envs.lake import ACTION_DELTAS, FLAG_GOAL, FLAG_HOLE, GOAL, HOLE, TIMEOUT
 from ffrepro.kernels.borrow import borrow
 from ffrepro.kernels.lake import cells_to_move
-from ffrepro.kernels.rng import integer
-
-TIMEOUT, GOAL, HOLE = 0, 1, 2  # episode outcomes
+from ffrepro.rng import integer
 
 
 class Params(NamedTuple):
@@ -54,7 +52,7 @@ class Params(NamedTuple):
     gamma: float
     feedback_shield: float
     feedback_fear_field: float
-    n_steps: int
+    window: int  # the Fear Field's window of Eq. 8, in steps (fear_field.n_steps)
     lambda_bar: float
     safety_factor: float
     n_loop: int
@@ -65,7 +63,7 @@ class Params(NamedTuple):
     max_episode_steps: int
     runtime_epsilon: float = 0.0  # epsilon-greedy rate of every variant at runtime (method §9)
     explore_shielded: bool = True  # random proposals pass the shield and Fear Field (method §6)
-    reset_on_retrain: bool = False  # both widths drop to 0 at a retraining (agents.runtime)
+    reset_on_retrain: bool = False  # both widths drop to 0 at a retraining (drivers.runtime)
 
     @classmethod
     def from_config(cls, cfg) -> Params:
@@ -75,7 +73,7 @@ class Params(NamedTuple):
             gamma=float(cfg.qlearning.gamma),
             feedback_shield=float(cfg.shield.feedback_shield),
             feedback_fear_field=float(cfg.shield.feedback_fear_field),
-            n_steps=int(cfg.fear_field.n_steps),
+            window=int(cfg.fear_field.n_steps),
             lambda_bar=float(cfg.fear_field.lambda_bar),
             safety_factor=float(cfg.fear_field.safety_factor),
             n_loop=int(cfg.exploration.n_loop),
@@ -244,7 +242,7 @@ def _runtime_lane(next_state, reward, flags, moved, tabs, slips, prm, rt, ep, la
             err_row, err_col = (err, 0) if vertical else (0, err)
             if ff and (err_row or err_col or d_row or d_col) and update_widths(
                 widths_seen, widths, t_robot, err_row, err_col,
-                prm.lambda_bar, prm.safety_factor, prm.n_steps,
+                prm.lambda_bar, prm.safety_factor, prm.window,
             ):  # fmt: skip
                 version += 1
             if not armed and (err_row > prm.lambda_bar or err_col > prm.lambda_bar):

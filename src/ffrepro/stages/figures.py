@@ -9,16 +9,16 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
 from ffrepro import plots, reference
-from ffrepro.agents.pretraining import RUNTIME_STREAM, Pretrained
 from ffrepro.agents.shield import predicted_cells
 from ffrepro.agents.variants import variant_label
-from ffrepro.job import Job
-from ffrepro.kernels.rng import lane_seed
-from ffrepro.results import Pretraining, fig8_arrays
+from ffrepro.context import JobContext
+from ffrepro.drivers.pretraining import RUNTIME_STREAM, Pretrained
+from ffrepro.rng import lane_seed
 from ffrepro.stages import metrics as metrics_stage
 from ffrepro.stages import pretrain as pretrain_stage
 from ffrepro.stages import runtime as runtime_stage
@@ -27,13 +27,29 @@ from ffrepro.store import write_npz
 FIG9_SLIPS = (0, 1, 0, 2, 0, 3)  # the trace run's periods (docs/deviations.md)
 
 
-def fig9_trace(job: Job, pretrained: Pretrained, episodes_per_period: int) -> dict | None:
+class Pretraining(NamedTuple):
+    """One pretraining of the job (Fig. 8): visits per cell summed over tests, greedy success."""
+
+    visits: np.ndarray
+    greedy_success: float
+
+
+def fig8_arrays(pretraining: dict[str, Pretraining]) -> dict[str, np.ndarray]:
+    """``fig8.npz``'s arrays: ``visits|<form>`` and ``success|<form>`` per dense-reward form."""
+    arrays = {}
+    for form, p in pretraining.items():
+        arrays[f"visits|{form}"] = p.visits
+        arrays[f"success|{form}"] = np.array(p.greedy_success)
+    return arrays
+
+
+def fig9_trace(job: JobContext, pretrained: Pretrained, episodes_per_period: int) -> dict | None:
     """Fig. 9's run: the adaptive variant (else the first with a Fear Field) of test 0 from the
     job's pretraining, through ``FIG9_SLIPS`` of ``episodes_per_period`` episodes each, in the
     plain-Python reference, which records every step. None without a Fear Field variant.
 
     ``trace``: one row per step ``(episode, row, col, proposal, action, blocked_by, d_row,
-    d_col)``; ``outcome``: per episode (``reference.GOAL`` ...)."""
+    d_col)``; ``outcome``: per episode (``ffrepro.envs.lake.GOAL`` ...)."""
     variants = [v for v in job.variants if v.fear_field]
     if not variants:
         return None
@@ -55,7 +71,9 @@ def fig9_trace(job: Job, pretrained: Pretrained, episodes_per_period: int) -> di
     }
 
 
-def run(job: Job, pretrained: Pretrained, metrics: dict) -> tuple[list[Path], dict[str, float]]:
+def run(
+    job: JobContext, pretrained: Pretrained, metrics: dict
+) -> tuple[list[Path], dict[str, float]]:
     """The job's figures, and the seconds spent in Fig. 8's extra pretrainings (those not from
     the cache: loop, model fit, store) and in Fig. 9's trace run."""
     on = bool(job.cfg.curriculum.enabled)
@@ -94,7 +112,7 @@ def run(job: Job, pretrained: Pretrained, metrics: dict) -> tuple[list[Path], di
     return [heat, rewards], seconds
 
 
-def rebuild(job: Job) -> None:
+def rebuild(job: JobContext) -> None:
     """The job folder's ``fig8.npz`` and ``curves.npz`` again (one was damaged), from what the
     store holds for the job, damaged entries computed again. Raises :class:`FileNotFoundError`
     when the store holds no runtime results of this code version for the job."""

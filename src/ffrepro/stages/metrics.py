@@ -9,9 +9,9 @@ import numpy as np
 
 from ffrepro import metrics as m
 from ffrepro.agents.attribution import COUNT_NAMES, GUARDS, SOURCES, decode
-from ffrepro.agents.runtime import RuntimeResult
-from ffrepro.job import Job
-from ffrepro.tables import write_csv
+from ffrepro.context import JobContext
+from ffrepro.drivers.runtime import RuntimeResult
+from ffrepro.envs.lake import GOAL, HOLE
 from ffrepro.tracking import Logged
 
 #: Columns of ``unsafe_states`` (one row per unsafe state; written as unsafe_states.csv).
@@ -20,7 +20,7 @@ UNSAFE_FIELDS = (
 )  # fmt: skip
 
 
-def run(job: Job, result: RuntimeResult) -> dict:
+def run(job: JobContext, result: RuntimeResult) -> dict:
     """``{"variants": {name: summary}, "curves": {name: {metric: per-episode array}},
     "unsafe_states": [row, ...]}``.
 
@@ -29,7 +29,7 @@ def run(job: Job, result: RuntimeResult) -> dict:
     logged to MLflow; ``unsafe_states`` has one row (:data:`UNSAFE_FIELDS`) per unsafe state.
     """
     boot = m.bootstrap_settings(job.cfg.metrics)
-    n_steps = job.cfg.env.max_episode_steps
+    episode_steps = job.cfg.env.max_episode_steps  # N_steps of Eq. 13 and 14
     ep = result.episodes
     periods = job.schedule.periods
     slips, period_of = job.schedule.slips(), job.schedule.period_of_episode()
@@ -37,16 +37,16 @@ def run(job: Job, result: RuntimeResult) -> dict:
     for v, name in enumerate(result.variants):
         outcome, steps, reward = ep.outcome[v], ep.steps[v], ep.reward[v]
         per_step = m.unsafe_pct_per_step(outcome, steps)
-        eq14 = m.unsafe_pct_eq14(outcome, n_steps)
+        eq14 = m.unsafe_pct_eq14(outcome, episode_steps)
         first = m.convergence(outcome, periods, job.cfg.metrics.convergence_window)
-        goal_rate, return_mean = (outcome == m.GOAL).mean(axis=1), reward.mean(axis=1)
+        goal_rate, return_mean = (outcome == GOAL).mean(axis=1), reward.mean(axis=1)
         est = m.bootstrap_many([per_step, eq14, goal_rate, return_mean], **boot)  # one draw
         summary = {
             **est[0].as_dict("unsafe_pct_steps"),
             **est[1].as_dict("unsafe_pct_eq14"),
             **est[2].as_dict("goal_rate"),
             **est[3].as_dict("return_mean"),
-            "unsafe_total": int((outcome == m.HOLE).sum()),
+            "unsafe_total": int((outcome == HOLE).sum()),
             "steps_total": int(steps.sum()),
             "shield_blocks": int(ep.shield_blocks[v].sum()),
             "ff_blocks": int(ep.ff_blocks[v].sum()),
@@ -83,13 +83,13 @@ def run(job: Job, result: RuntimeResult) -> dict:
         widths = ep.width_sum[v] / np.maximum(steps, 1)[..., None]
         out["curves"][name] = {
             "reward_mean": mean, "reward_low": low, "reward_high": high,
-            "reward_eq13": m.average_reward_eq13(reward, n_steps),
-            "unsafe_count": (outcome == m.HOLE).sum(axis=0),
+            "reward_eq13": m.average_reward_eq13(reward, episode_steps),
+            "unsafe_count": (outcome == HOLE).sum(axis=0),
             "shield_blocks": ep.shield_blocks[v].mean(axis=0),
             "ff_blocks": ep.ff_blocks[v].mean(axis=0),
             "ff_width_row": widths[..., 0].mean(axis=0),
             "ff_width_col": widths[..., 1].mean(axis=0),
-            "goal_rate": (outcome == m.GOAL).mean(axis=0),
+            "goal_rate": (outcome == GOAL).mean(axis=0),
         }  # fmt: skip
     return out
 
@@ -123,11 +123,11 @@ def binned(
     return steps, means
 
 
-def to_log(job: Job, metrics: dict) -> Logged:
+def to_log(job: JobContext, metrics: dict) -> Logged:
     """What the metrics stage logs: per variant the headline numbers and the per-episode series
-    (``step`` = the first episode of each bin of ``tracking.episodes_per_point``), and as files
-    the per-episode table (episodes_mean.csv, every curve at every episode) and the unsafe
-    states (unsafe_states.csv), written to the job's folder."""
+    (``step`` = the first episode of each bin of ``tracking.episodes_per_point``), and as a file
+    the per-episode table (episodes_mean.csv, every curve at every episode), written to the job's
+    folder."""
     scalars = {
         f"{name}/{key}{'_total' if key in SERIES else ''}": float(summary[key])
         for name, summary in metrics["variants"].items()
@@ -140,10 +140,9 @@ def to_log(job: Job, metrics: dict) -> Logged:
         for metric, values in curves.items()
         if metric in SERIES
     }
-    table, unsafe_csv = job.out_dir / "episodes_mean.csv", job.out_dir / "unsafe_states.csv"
+    table = job.out_dir / "episodes_mean.csv"
     write_episode_table(metrics, table)
-    write_csv(metrics["unsafe_states"], unsafe_csv, UNSAFE_FIELDS)
-    return Logged(metrics=scalars, series=series, artifacts=[(table, None), (unsafe_csv, None)])
+    return Logged(metrics=scalars, series=series, artifacts=[(table, None)])
 
 
 def write_episode_table(metrics: dict, path: Path) -> None:

@@ -16,13 +16,13 @@ import numpy as np
 from ffrepro.agents.curriculum import task_starts
 from ffrepro.agents.dynamics_model import DynamicsModels
 from ffrepro.agents.shield import predicted_cells, shield_masks
-from ffrepro.envs.lake import ACTION_DELTAS, dense_reward_table
+from ffrepro.drivers.model_training import fit
+from ffrepro.envs.lake import ACTION_DELTAS, GOAL, dense_reward_table
+from ffrepro.envs.world import World
 from ffrepro.kernels import agent as kernel
-from ffrepro.kernels.rng import child, lane_seed
-from ffrepro.progress import progress
-from ffrepro.world import World
+from ffrepro.rng import child, lane_seed
 
-# Random streams derived from each test's seed (ffrepro.kernels.rng.child).
+# Random streams derived from each test's seed (ffrepro.rng.child).
 MODEL_STREAM, DATA_STREAM, PRETRAIN_STREAM, RUNTIME_STREAM, GREEDY_STREAM = range(5)
 
 
@@ -79,7 +79,7 @@ class Pretrained:
 
     @property
     def greedy_success(self) -> float:
-        return float(np.mean(self.greedy_outcome == kernel.GOAL))
+        return float(np.mean(self.greedy_outcome == GOAL))
 
     def models(self, model_cfg, tests) -> DynamicsModels:
         """The pretrained dynamics models of ``tests`` (test indices, repeats allowed)."""
@@ -131,7 +131,7 @@ def fit_given_models(world: World, seeds: list[np.random.SeedSequence], model_cf
     ]
     inputs = np.stack([u for u, _ in data])
     targets = np.stack([d for _, d in data])
-    models.fit(np.arange(n), inputs, targets, np.full(n, n_samples))
+    fit(models, np.arange(n), inputs, targets, np.full(n, n_samples))
     return models
 
 
@@ -141,10 +141,14 @@ def pretrain(
     prm: kernel.Params,
     model_cfg,
     test_seeds: list[np.random.SeedSequence],
-    quiet: bool = False,
+    on_chunk=None,
     chunk_steps: int = 20_000,
 ) -> Pretrained:
-    """Pretrain one Q-table per test; ``chunk_steps`` only sets how often the progress bar moves."""
+    """Pretrain one Q-table per test.
+
+    ``on_chunk(episodes_done)`` (over all tests) is called after every call of the compiled loop,
+    which runs at most ``chunk_steps`` steps per lane (progress reporting; the results do not
+    depend on either)."""
     n_tests, n_states, n_envs = len(test_seeds), world.n_states, settings.num_envs
     models = fit_given_models(world, test_seeds, model_cfg, settings.given_model_samples)
     cells = np.stack([predicted_cells(t) for t in models.displacement_table()])
@@ -170,23 +174,20 @@ def pretrain(
     for lane in range(n_tests):
         shield_masks(world.safety, cells[lane], state.shield_mask[lane])
     lake = world.lake
-    ended, call_seconds = 0, []
-    with progress(total=n_tests * n_ep, desc="pretrain episodes", disable=quiet) as bar:
-        while True:
-            start = time.perf_counter()
-            with numba.parallel_chunksize(1):  # lanes differ in length: one at a time
-                unfinished = kernel.pretrain_steps(
-                    lake.next_state, lake.reward, lake.flags, before, after, prm, n_ep,
-                    offsets, starts, settings.n_e, settings.epsilon, settings.epsilon_decay,
-                    state, reward, steps, outcome, epsilon, chunk_steps,
-                )  # fmt: skip
-            call_seconds.append(time.perf_counter() - start)
-            if not unfinished:
-                break
-            now = int(np.minimum(state.next_episode - n_envs, n_ep).clip(0).sum())
-            bar.update(now - ended)
-            ended = now
-        bar.update(n_tests * n_ep - ended)
+    call_seconds = []
+    while True:
+        start = time.perf_counter()
+        with numba.parallel_chunksize(1):  # lanes differ in length: one at a time
+            unfinished = kernel.pretrain_steps(
+                lake.next_state, lake.reward, lake.flags, before, after, prm, n_ep,
+                offsets, starts, settings.n_e, settings.epsilon, settings.epsilon_decay,
+                state, reward, steps, outcome, epsilon, chunk_steps,
+            )  # fmt: skip
+        call_seconds.append(time.perf_counter() - start)
+        if not unfinished:
+            break
+        if on_chunk:
+            on_chunk(int(np.minimum(state.next_episode - n_envs, n_ep).clip(0).sum()))
     greedy = kernel.greedy_rollouts(
         lake.next_state,
         lake.flags,
