@@ -1,5 +1,9 @@
 """MLflow tracking: one parent run per multirun, one child run per job (method §10, issue 4).
 
+The only module that imports MLflow (a test scans the source), on first use: a process that opens
+no run (``stage=map``, a config error) does not pay its seconds of imports. The stages return what
+to log as a :class:`Logged` value and :func:`log` writes it in as few batches as MLflow takes.
+
 The default store is embedded: SQLite at an absolute path with the artifacts beside it
 (``<tracking.root>/mlflow.db`` and ``<tracking.root>/artifacts``), since MLflow >= 3.13 refuses
 the ``./mlruns`` file store and its own default depends on the working directory.
