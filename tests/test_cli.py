@@ -133,15 +133,14 @@ def test_invalid_switch_values_name_the_key(make_cfg, override, message):
         validate(make_cfg(override, "paths.store=/nonexistent"))
 
 
-def test_a_job_loads_neither_torch_nor_matplotlib_before_it_draws_nor_mlflow_before_a_run():
+def test_a_job_loads_neither_torch_nor_matplotlib_before_it_draws():
     """What every job imports (the app, the pipeline and its stages up to metrics, the sweep's
     callback): no torch (the model trains in compiled code), no matplotlib or seaborn (only the
-    figures stage and the report draw), no mlflow (the tracking module imports it when a run is
-    opened: ``stage=map`` or a config error does not pay its seconds)."""
+    figures stage and the report draw)."""
     code = (
         "import sys, ffrepro.__main__, ffrepro.pipeline, ffrepro.sweep, ffrepro.stages.pretrain, "
-        "ffrepro.stages.runtime, ffrepro.stages.metrics, ffrepro.tracking; print(sorted(m for m "
-        "in ('torch', 'matplotlib', 'seaborn', 'mlflow') if m in sys.modules))"
+        "ffrepro.stages.runtime, ffrepro.stages.metrics; "
+        "print(sorted(m for m in ('torch', 'matplotlib', 'seaborn') if m in sys.modules))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr

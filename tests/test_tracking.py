@@ -1,10 +1,12 @@
 """Where MLflow writes (the configured store, however many times a process sets it up) and
 what: params with the same keys in every run, the sweep's overrides, Table 2 as metrics, the
-per-episode series in bins; and that only the tracking module imports MLflow."""
+per-episode series in bins; and that only the tracking module imports MLflow, on first use."""
 
 import ast
 import json
 import math
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -110,6 +112,17 @@ import mlflowish
 from . import mlflow
 """
     assert _mlflow_imports(ast.parse(code)) == [3, 4, 5]
+
+
+def test_mlflow_is_imported_only_when_a_run_needs_it():
+    """The CLI's entry, tracking and the stages import no MLflow: ``stage=map``, a config error
+    or a stage's module does not pay its seconds of imports."""
+    code = (
+        "import sys, ffrepro.__main__, ffrepro.tracking, ffrepro.pipeline, ffrepro.sweep; "
+        "assert 'mlflow' not in sys.modules, 'mlflow imported'"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-2000:]
 
 
 def test_a_series_is_binned_within_each_period():

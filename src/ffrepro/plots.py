@@ -1,4 +1,4 @@
-"""Figures in the paper's style (Fig. 8-11): matplotlib PNGs in seaborn's themes, read at a glance.
+"""Figures in the paper's style (Fig. 8-11): seaborn/matplotlib PNGs, read at a glance.
 
 Drawings only: each takes the numbers it shows (:mod:`ffrepro.results`) and makes its labels.
 """
@@ -12,53 +12,12 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from cycler import cycler  # noqa: E402
-from matplotlib.colors import colorConverter, to_rgb  # noqa: E402
+import seaborn as sns  # noqa: E402
 
 from ffrepro.agents.variants import variant_label  # noqa: E402
 from ffrepro.envs.lake import ACTION_DELTAS, GOAL, outcome_name  # noqa: E402
 from ffrepro.envs.schedule import SLIP_NAMES  # noqa: E402
 from ffrepro.safety import fear_field_mask  # noqa: E402
-
-# seaborn's set_theme(style=...) (context "notebook", palette "deep", its color codes), written
-# out: importing seaborn (with scipy and pandas) took 1.8 s of every job that draws.
-# tests/test_plots.py checks that set_theme sets what seaborn's does.
-_STYLE = {
-    "figure.facecolor": "white", "axes.labelcolor": ".15", "xtick.direction": "out",
-    "ytick.direction": "out", "xtick.color": ".15", "ytick.color": ".15", "axes.axisbelow": True,
-    "grid.linestyle": "-", "text.color": ".15", "font.family": ["sans-serif"],
-    "font.sans-serif": ["Arial", "DejaVu Sans", "Liberation Sans", "Bitstream Vera Sans",
-                        "sans-serif"],
-    "lines.solid_capstyle": "round", "patch.edgecolor": "w", "patch.force_edgecolor": True,
-    "xtick.top": False, "ytick.right": False, "axes.grid": False, "axes.facecolor": "white",
-    "axes.edgecolor": ".15", "grid.color": ".8", "axes.spines.left": True,
-    "axes.spines.bottom": True, "axes.spines.right": True, "axes.spines.top": True,
-    "xtick.bottom": False, "ytick.left": False,
-}  # fmt: skip  (seaborn's "image.cmap", its own "rocket", is left out: every drawing names one)
-_WHITEGRID = {"axes.grid": True, "axes.edgecolor": ".8"}
-_NOTEBOOK = {
-    "axes.linewidth": 1.25, "grid.linewidth": 1, "lines.linewidth": 1.5, "lines.markersize": 6,
-    "patch.linewidth": 1, "xtick.major.width": 1.25, "ytick.major.width": 1.25,
-    "xtick.minor.width": 1, "ytick.minor.width": 1, "xtick.major.size": 6, "ytick.major.size": 6,
-    "xtick.minor.size": 4, "ytick.minor.size": 4, "font.size": 12, "axes.labelsize": 12,
-    "axes.titlesize": 12, "xtick.labelsize": 11, "ytick.labelsize": 11, "legend.fontsize": 11,
-    "legend.title_fontsize": 12,
-}  # fmt: skip
-DEEP = ("#4C72B0", "#DD8452", "#55A868", "#C44E52", "#8172B3", "#937860", "#DA8BC3", "#8C8C8C",
-        "#CCB974", "#64B5CD")  # fmt: skip
-COLORBLIND = ("#0173B2", "#DE8F05", "#029E73", "#D55E00", "#CC78BC", "#CA9161", "#FBAFE4",
-              "#949494", "#ECE133", "#56B4E9")  # fmt: skip
-_DEEP6 = [DEEP[i] for i in (0, 2, 3, 4, 8, 9)]  # seaborn's "deep6", which sets the color codes
-_CODES = dict(zip("bgrmyck", (*_DEEP6, (0.1, 0.1, 0.1)), strict=True))
-
-
-def set_theme(style: str) -> None:
-    """What ``seaborn.set_theme(style=style)`` sets, ``style`` ``white`` or ``whitegrid``."""
-    plt.rcParams.update(_STYLE | (_WHITEGRID if style == "whitegrid" else {}) | _NOTEBOOK)
-    plt.rcParams["axes.prop_cycle"] = cycler("color", [to_rgb(c) for c in DEEP])
-    for code, colour in _CODES.items():
-        colorConverter.colors[code] = to_rgb(colour)
-
 
 SLIP_SHADES = ("#ffffff", "#dbe9f6", "#a8cbe6", "#6fa6d6")
 UNSAFE_BAND = (-105, -75)  # cumulative reward of an episode that ends in a hole (Fig. 10)
@@ -73,7 +32,7 @@ def visit_heatmap(visits: np.ndarray, holes: np.ndarray) -> np.ndarray:
 
 def heatmaps(panels: list[tuple[str, np.ndarray]], path: Path, suptitle: str) -> Path:
     """One heat map per ``(title, values)`` panel, side by side (Fig. 8)."""
-    set_theme("white")
+    sns.set_theme(style="white")
     fig, axes = plt.subplots(1, len(panels), figsize=(4.6 * len(panels), 4.6), squeeze=False)
     for ax, (title, values) in zip(axes[0], panels, strict=True):
         image = ax.imshow(values, cmap="jet", vmin=0, vmax=1, interpolation="nearest")
@@ -116,8 +75,8 @@ def reward_curves(
     ``panels``: ``(title, lines)``; a line is ``(label, curve dict, linestyle)``, the curve dict
     holding ``reward_mean``, ``reward_low``, ``reward_high``.
     """
-    set_theme("whitegrid")
-    base = [to_rgb(c) for c in COLORBLIND]
+    sns.set_theme(style="whitegrid")
+    base = sns.color_palette("colorblind")
     palette = [base[i] for i in (0, 1, 2, 4, 3, 5, 6, 7, 8, 9)]  # orange and vermillion apart
     fig, axes = plt.subplots(
         len(panels), 1, figsize=(11, max(4.5, 2.9 * len(panels))), squeeze=False, sharex=True
