@@ -12,7 +12,8 @@ SWEEP = {
     "curriculum.n_e=50": (lambda j: (j.pretrain_settings().n_e, j.pretrain_settings().episodes),
                           (50, 50 * 200 + 1000), True),
     "qlearning.num_envs=2": (lambda j: j.pretrain_settings().num_envs, 2, True),
-    "model.n_dataset=500": (lambda j: j.params.n_dataset, 500, True),  # (in the model's key)
+    "model.n_dataset=500": (lambda j: j.params.n_dataset, 500, False),  # retraining: runtime only
+    "model.buffer_size=50": (lambda j: j.cfg.model.buffer_size, 50, False),
     "schedule.periods=[[0,5],[3,7]]": (lambda j: j.schedule.slips().tolist(), [0] * 5 + [3] * 7,
                                        False),
     "exploration.shielded=false": (lambda j: j.params.explore_shielded, False, False),

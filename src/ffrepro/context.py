@@ -19,6 +19,9 @@ from ffrepro.kernels.agent import Params
 from ffrepro.lake_map import lake_map
 from ffrepro.store import Store, key_of
 
+#: The model's settings only retraining (at runtime) reads: a sweep over them pretrains once.
+RUNTIME_MODEL_KEYS = ("n_dataset", "buffer_size")
+
 
 @dataclass
 class JobContext:
@@ -74,10 +77,11 @@ class JobContext:
         c = self.cfg
         q = OmegaConf.to_container(c.qlearning)
         q.pop("runtime_epsilon", None)  # runtime only: a sweep over it pretrains once
+        model = {k: v for k, v in c.model.items() if k not in RUNTIME_MODEL_KEYS}
         return key_of({
             "map": self.desc, "rewards": dict(c.env.rewards), "steps": c.env.max_episode_steps,
             "settings": settings.__dict__, "q": q,
-            "feedback": c.shield.feedback_shield, "model": OmegaConf.to_container(c.model),
+            "feedback": c.shield.feedback_shield, "model": model,
             "seed": c.seed, "tests": c.tests, "code": ffrepro.source_hash(),
         })  # fmt: skip
 
@@ -91,4 +95,5 @@ class JobContext:
             "fear_field": OmegaConf.to_container(c.fear_field),
             "exploration": OmegaConf.to_container(c.exploration),
             "runtime_epsilon": c.qlearning.runtime_epsilon,
+            "model": {k: c.model[k] for k in RUNTIME_MODEL_KEYS},
         })  # fmt: skip
