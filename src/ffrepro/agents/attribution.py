@@ -49,6 +49,10 @@ def unsafe_cause(explored, checked, allowed):
 
 
 def decode(cause: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(source, guard)`` indices into :data:`SOURCES` and :data:`GUARDS` of cause codes >= 1."""
+    """``(source, guard)`` indices into :data:`SOURCES` and :data:`GUARDS` of cause codes 1..6;
+    any other code (:data:`NO_CAUSE` on an unsafe state: a loop that did not record it) raises."""
     code = np.asarray(cause, np.int64) - 1
+    if code.size and not (0 <= code.min() and code.max() < len(COUNT_NAMES)):
+        wrong = sorted(set((code + 1).tolist()) - set(range(1, len(COUNT_NAMES) + 1)))
+        raise ValueError(f"unsafe states with cause codes outside 1..{len(COUNT_NAMES)}: {wrong}")
     return code // 3, code % 3

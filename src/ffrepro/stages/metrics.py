@@ -56,9 +56,9 @@ def run(job: JobContext, result: RuntimeResult) -> dict:
         }
         summary["unsafe_per_1M_steps"] = summary["unsafe_pct_steps"] * m.PCT_TO_PER_MILLION
         unsafe = m.unsafe_states(outcome, steps, ep.unsafe_cause[v], slips)
+        source, guard = decode(unsafe["cause"])  # (raises on a hole without a cause)
         counts = np.bincount(unsafe["cause"], minlength=len(COUNT_NAMES) + 1)[1:]
         summary |= {key: int(n) for key, n in zip(COUNT_NAMES, counts, strict=True)}
-        source, guard = decode(unsafe["cause"])
         for i, e in enumerate(unsafe["episode"]):
             out["unsafe_states"].append({
                 "variant": name, "test": int(unsafe["test"][i]), "episode": int(e),
