@@ -10,6 +10,7 @@ defaults:
   - tracking: sqlite
   - experiment: paper
   - debug: null
+  - override hydra/launcher: parallel  # a multirun's jobs two at a time (basic: one by one)
 
 stage: all            # all = pretrain -> runtime -> metrics -> figures; one of them; report; map
 seed: 0               # master seed: every test's seed derives from it

@@ -340,40 +340,66 @@ def running_job(cwd: Path):
     return next((r for r in runs(cwd) if r["status"] == "RUNNING" and "seed" in r["tags"]), None)
 
 
+def alive(pid: int) -> bool:
+    """Whether process ``pid`` still runs (a zombie has ended)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except (OSError, IndexError):
+        return False
+
+
 @pytest.mark.slow
+@pytest.mark.parametrize("launcher", ["parallel", "basic"])
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_an_interrupted_sweep_ends_its_runs_killed_in_one_line(tmp_path, sig):
-    proc = start("-m", *LONG_JOBS, cwd=tmp_path)
+def test_an_interrupted_sweep_ends_its_runs_killed_in_one_line(tmp_path, sig, launcher):
+    """Under the parallel launcher (the default) the signal reaches the main process while both
+    jobs run in its workers: their runs and the parent end KILLED, named in one line, and no
+    worker outlives the sweep."""
+    proc = start("-m", *LONG_JOBS, f"hydra/launcher={launcher}", cwd=tmp_path)
     job = wait_for(lambda: running_job(tmp_path), "a job's run")
+    if launcher == "parallel":  # both jobs started (their pretraining takes seconds)
+        wait_for(lambda: len([r for r in runs(tmp_path) if "seed" in r["tags"]]) == 2,
+                 "both jobs' runs")  # fmt: skip
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 128 + sig, err[-3000:]
     lines = our_lines(err)
     assert len(lines) == 1 and lines[0].startswith(f"ffrepro: stopped by {sig.name}"), err
     by_id = {r["id"]: r for r in runs(tmp_path)}
+    jobs = [r for r in by_id.values() if "seed" in r["tags"]]
+    assert len(jobs) == (2 if launcher == "parallel" else 1)
+    assert all(r["status"] == "KILLED" and r["id"] in lines[0] for r in jobs), lines[0]
     assert by_id[job["id"]]["status"] == "KILLED" and job["id"] in lines[0]
     (parent,) = [r for r in by_id.values() if r["tags"].get("kind") == "sweep"]
     assert parent["status"] == "KILLED" and parent["id"] in lines[0]
     assert "RUNNING" not in {r["status"] for r in by_id.values()}
+    pids = {int(r["tags"]["pid"]) for r in jobs}
+    assert (pids != {proc.pid}) == (launcher == "parallel")  # (the jobs ran in workers)
+    assert not any(alive(pid) for pid in pids)
 
 
 @pytest.mark.slow
 def test_a_killed_sweep_is_marked_killed_next_time_and_its_rerun_completes(tmp_path):
-    """SIGKILL leaves the runs RUNNING; the next use of the store marks them KILLED (their
-    process is gone). The same sweep run again in its folder completes, takes the pretraining
-    it had finished from the store, and counts each job once."""
+    """SIGKILL leaves the runs RUNNING and no worker computing on; the next use of the store
+    marks the runs KILLED (their processes are gone). The same sweep run again in its folder
+    completes, takes the pretraining it had finished from the store, and counts each job once."""
     sweep = ["-m", *TINY, "seed=0,1", f"hydra.sweep.dir={tmp_path / 'sweep'}", "report.name=rerun"]
-    proc = start(*sweep, cwd=tmp_path)
+    proc = start(*sweep, "hydra.launcher.n_jobs=1", cwd=tmp_path)  # (seed 1 after seed 0)
     job = wait_for(lambda: (j := running_job(tmp_path)) and j["tags"]["seed"] == "1" and j,
                    "the second job's run")  # fmt: skip
     proc.kill()
     proc.wait()
+    worker = int(job["tags"]["pid"])
+    assert worker != proc.pid
+    wait_for(lambda: not alive(worker), "the worker to end with its sweep", timeout=10)
     left = {r["id"]: r["status"] for r in runs(tmp_path)}
     (parent,) = [r["id"] for r in runs(tmp_path) if r["tags"].get("kind") == "sweep"]
     assert left[job["id"]] == left[parent] == "RUNNING"
     out = ffrepro(*sweep, cwd=tmp_path)
-    reaped = [line for line in our_lines(out.stderr) if "marked KILLED" in line]
-    assert len(reaped) == 2 and all(f"process {proc.pid}," in line for line in reaped)
+    reaped = sorted(line for line in our_lines(out.stderr) if "marked KILLED" in line)
+    assert len(reaped) == 2, out.stderr
+    assert any(f"({job['id']}) was left RUNNING by process {worker}," in r for r in reaped)
+    assert any(f"({parent}) was left RUNNING by process {proc.pid}," in r for r in reaped)
     after = {r["id"]: r for r in runs(tmp_path)}
     assert after[job["id"]]["status"] == after[parent]["status"] == "KILLED"
     new_parent = (tmp_path / "sweep" / tracking.PARENT_FILE).read_text()
@@ -386,6 +412,31 @@ def test_a_killed_sweep_is_marked_killed_next_time_and_its_rerun_completes(tmp_p
     with open(tmp_path / "reports" / "rerun" / "table2.csv") as handle:
         rows = [r for r in csv.DictReader(handle) if r["measure"] == "unsafe_pct_steps"]
     assert [r["tests_on"] for r in rows] == ["2"]  # two jobs of one test each, once each
+
+
+@pytest.mark.slow
+def test_a_worker_that_dies_fails_its_job_in_one_line_and_the_others_finish(tmp_path):
+    proc = start("-m", *LONG_JOBS, cwd=tmp_path)
+    jobs = wait_for(lambda: len(found := [r for r in runs(tmp_path) if "seed" in r["tags"]]) == 2
+                    and found, "both jobs' runs")  # fmt: skip
+    victim = next(r for r in jobs if r["tags"]["seed"] == "0")
+    worker = int(victim["tags"]["pid"])
+    assert worker != proc.pid
+    os.kill(worker, signal.SIGKILL)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 1, err[-3000:]
+    assert "Traceback" not in err
+    lines = our_lines(err)
+    died = [line for line in lines if f"its worker process {worker} died" in line]
+    assert len(died) == 1 and "killed by SIGKILL" in died[0] and "seed=0" in died[0], err
+    assert any(f"({victim['id']}) was left RUNNING by process {worker}," in x for x in lines)
+    by_id = {r["id"]: r for r in runs(tmp_path)}
+    assert by_id[victim["id"]]["status"] == "KILLED"
+    (other,) = [r for r in jobs if r is not victim]
+    assert by_id[other["id"]]["status"] == "FINISHED"
+    (parent,) = [r for r in by_id.values() if r["tags"].get("kind") == "sweep"]
+    assert parent["status"] == "FAILED"
+    assert not (tmp_path / "reports").exists() or not any((tmp_path / "reports").iterdir())
 
 
 # --- 4. an unreachable tracking server ---

@@ -224,7 +224,7 @@ def test_a_job_that_stops_fails_its_sweep_and_latest_skips_that_sweep(tmp_path):
     assert out.returncode == 1 and "no finished sweep" in out.stderr
 
 
-@pytest.mark.parametrize("launcher", ["joblib", "submitit_local"])
+@pytest.mark.parametrize("launcher", ["parallel", "joblib", "submitit_local"])
 def test_launchers_give_the_numbers_of_the_basic_launcher(tmp_path, launcher):
     sweep = [*TINY, "seed=0,1"]
     basic, other = tmp_path / "basic", tmp_path / launcher  # separate stores: no cache sharing

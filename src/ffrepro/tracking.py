@@ -355,8 +355,17 @@ def reap_dead_runs(client: MlflowClient, experiment_id: str) -> list[str]:
 
 #: Runs this process opened and has not ended: run id -> tracking URI.
 _OPEN: dict[str, str] = {}
-#: Runs this process ended KILLED on an interrupt (for the one line that says so).
+#: Runs this process ended KILLED on an interrupt (for the one line that says so); a launcher
+#: adds those its workers ended.
 _KILLED: list[str] = []
+#: Whether this process prints the line of an interrupt (not in a launcher's worker process:
+#: the sweep's main process prints it, for every run its workers ended).
+_SAY_STOPPED = [True]
+
+
+def quiet_stops() -> None:
+    """In a launcher's worker process: an interrupt ends the runs and exits, without a line."""
+    _SAY_STOPPED[0] = False
 
 
 def opened(run_id: str) -> None:
@@ -434,11 +443,12 @@ def stop_on_signals():
         release_interrupted(err)
         ended = _KILLED + end_open_runs(RunStatus.to_string(RunStatus.KILLED))
         what = f"MLflow run{'s' if len(ended) > 1 else ''} {', '.join(ended)} ended KILLED"
-        print(
-            f"ffrepro: stopped by {signal.Signals(signum).name}{'; ' + what if ended else ''}",
-            file=sys.stderr,
-            flush=True,
-        )
+        if _SAY_STOPPED[0]:
+            print(
+                f"ffrepro: stopped by {signal.Signals(signum).name}{'; ' + what if ended else ''}",
+                file=sys.stderr,
+                flush=True,
+            )
         sys.exit(128 + signum)
     finally:
         sys.unraisablehook = hook

@@ -1,6 +1,6 @@
-# hydra/launcher=parallel: a multirun's jobs as local processes, two at a time (Hydra's joblib
-# launcher; its own default, n_jobs=-1, takes every core). Not the default yet: interrupted or
-# killed sweeps do not yet end cleanly under it (README, Launchers).
-defaults:
-  - joblib
+# hydra/launcher=parallel (the default, conf/config.yaml): a multirun's jobs in local worker
+# processes, n_jobs at a time (-1: one per core), with SIGINT, SIGTERM and a killed process handled
+# as in one process (hydra_plugins/ffrepro_launcher, README "Launchers").
+# hydra/launcher=basic runs them one after another in the main process.
+_target_: hydra_plugins.ffrepro_launcher.parallel_launcher.ParallelLauncher
 n_jobs: 2

@@ -1,0 +1,316 @@
+"""``hydra/launcher=parallel`` (the default): a multirun's jobs in ``n_jobs`` local worker
+processes, each job in the next free worker, with signals handled as in one process.
+
+Hydra's joblib launcher gives the same numbers but leaves a sweep that is interrupted or killed in
+a mess (its workers' runs stay RUNNING, joblib's warnings beside ffrepro's line, workers that
+outlive a killed sweep). Here the sweep's main process owns its workers:
+
+- SIGINT or SIGTERM to the main process (or to a worker: Ctrl-C reaches them all) stops every
+  worker with the same signal; each ends its job's MLflow run KILLED without a word, and the main
+  process prints the one line that names every run it ended, the sweep's parent run included,
+  and exits with 128 + the signal (:func:`ffrepro.tracking.stop_on_signals`).
+- A worker dies with the main process (Linux ``PR_SET_PDEATHSIG``, else it polls its parent), so
+  a SIGKILL leaves no job computing; the runs it leaves RUNNING are marked KILLED the next time
+  ffrepro uses the store, as a single process's are.
+- A worker that dies alone (SIGKILL, out of memory) fails its job, in one line: its run is marked
+  KILLED at once, the sweep's parent run FAILED, and the other jobs go on; the sweep then exits
+  with 1 and builds no report.
+- A job that exits (an invalid config, a missing input: ffrepro's one-line exits) stops the
+  sweep with its exit code, as under the basic launcher.
+
+Workers are started with ``spawn`` (a fresh interpreter: no inherited SQLite connection or
+threads) and reused for the next job; Hydra's context reaches them by cloudpickle, as it reaches joblib's.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import sys
+from pathlib import Path
+from typing import Any, Sequence
+
+from hydra.core.utils import JobReturn, configure_log, filter_overrides, setup_globals
+from hydra.plugins.launcher import Launcher
+from hydra.types import HydraContext, TaskFunction
+from omegaconf import DictConfig
+
+log = logging.getLogger(__name__)
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+GRACE_SECONDS = 60.0  # for a stopped worker to end its run, before it is killed
+
+
+class ParallelLauncher(Launcher):
+    def __init__(self, n_jobs: int = 2) -> None:
+        self.n_jobs = n_jobs
+        self.config: DictConfig | None = None
+        self.task_function: TaskFunction | None = None
+        self.hydra_context: HydraContext | None = None
+
+    def setup(self, *, hydra_context: HydraContext, task_function: TaskFunction,
+              config: DictConfig) -> None:  # fmt: skip
+        self.config = config
+        self.task_function = task_function
+        self.hydra_context = hydra_context
+
+    def launch(self, job_overrides: Sequence[Sequence[str]], initial_job_idx: int
+               ) -> Sequence[JobReturn]:  # fmt: skip
+        from hydra.core.singleton import Singleton
+        import cloudpickle
+
+        setup_globals()
+        assert self.config is not None and self.hydra_context is not None
+        n_jobs = self.n_jobs
+        if not isinstance(n_jobs, int) or isinstance(n_jobs, bool) or n_jobs < 1 and n_jobs != -1:
+            print(f"ffrepro: invalid config: hydra.launcher.n_jobs={n_jobs!r}: must be an "
+                  "integer >= 1 (or -1: one per core)", file=sys.stderr)  # fmt: skip
+            sys.exit(2)
+        if n_jobs == -1:
+            n_jobs = os.cpu_count() or 1
+        configure_log(self.config.hydra.hydra_logging, self.config.hydra.verbose)
+        Path(str(self.config.hydra.sweep.dir)).mkdir(parents=True, exist_ok=True)
+        jobs = [(initial_job_idx + i, list(o)) for i, o in enumerate(job_overrides)]
+        log.info(f"Launching {len(jobs)} jobs locally, {n_jobs} at a time")
+        for idx, overrides in jobs:
+            log.info(f"\t#{idx} : {' '.join(filter_overrides(overrides))}")
+        context = cloudpickle.dumps(
+            (self.hydra_context, self.config, self.task_function, Singleton.get_state())
+        )
+        pool = _Pool(min(n_jobs, len(jobs)), context, self.config)
+        try:
+            return pool.run(jobs)
+        except KeyboardInterrupt as err:  # SIGINT or SIGTERM, here or in a worker
+            pool.stop(getattr(err, "signum", signal.SIGINT))
+            raise
+        except SystemExit:  # a job's one-line exit
+            pool.stop(signal.SIGTERM)
+            raise
+        finally:
+            pool.close()
+            configure_log(self.config.hydra.hydra_logging, self.config.hydra.verbose)
+
+
+class _Worker:
+    def __init__(self, ctx, context: bytes):
+        self.conn, child = ctx.Pipe()
+        # the worker starts with SIGINT and SIGTERM held, and takes them once its handlers are in
+        # place: a signal during its start-up is acted on, without a traceback
+        held = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+        try:
+            self.process = ctx.Process(target=_work, args=(child, context, os.getpid()),
+                                       name="ffrepro-worker")  # fmt: skip
+            self.process.start()
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, held)
+        child.close()
+        self.job: tuple[int, list[str]] | None = None
+
+
+class _Pool:
+    """``size`` workers; :meth:`run` hands jobs out in order and returns their results."""
+
+    def __init__(self, size: int, context: bytes, config: DictConfig):
+        import multiprocessing
+
+        self.ctx = multiprocessing.get_context("spawn")
+        self.context = context
+        self.config = config
+        self.workers = [_Worker(self.ctx, context) for _ in range(size)]
+
+    def run(self, jobs: list[tuple[int, list[str]]]) -> list[JobReturn]:
+        from multiprocessing.connection import wait
+
+        import cloudpickle
+
+        results: dict[int, JobReturn] = {}
+        lost = 0
+        todo = list(jobs)
+        for worker in self.workers:
+            self._give(worker, todo)
+        while any(w.job for w in self.workers):
+            ready = wait([w.conn for w in self.workers if w.job])
+            for worker in [w for w in self.workers if w.conn in ready]:
+                idx = worker.job[0]
+                try:
+                    kind, value = worker.conn.recv()
+                except (EOFError, OSError):  # the worker died
+                    self._lost(worker)
+                    lost += 1
+                    self.workers[self.workers.index(worker)] = worker = _Worker(
+                        self.ctx, self.context
+                    )
+                    self._give(worker, todo)
+                    continue
+                if kind == "exit":  # the job exited (sys.exit, or a signal the worker took)
+                    worker.process.join()
+                    worker.job = None
+                    code = value if isinstance(value, int) else 1
+                    if code - 128 in (int(s) for s in STOP_SIGNALS):
+                        from ffrepro.tracking import Stopped
+
+                        raise Stopped(code - 128)
+                    sys.exit(code)
+                results[idx] = cloudpickle.loads(value)
+                worker.job = None
+                self._give(worker, todo)
+        if lost:  # (said in one line each; the sweep's parent run has failed)
+            sys.exit(1)
+        return [results[idx] for idx, _ in jobs]
+
+    def _give(self, worker: _Worker, todo: list) -> None:
+        if todo:
+            worker.job = todo.pop(0)
+            worker.conn.send(worker.job)
+
+    def _lost(self, worker: _Worker) -> None:
+        """A job whose worker died: its runs are marked KILLED now, the sweep's parent run fails,
+        one line says so."""
+        from ffrepro import tracking
+        from ffrepro.sweep import fail_sweep
+
+        worker.process.join()
+        code = worker.process.exitcode
+        how = f"killed by {signal.Signals(-code).name}" if code and code < 0 else f"exit {code}"
+        idx, overrides = worker.job
+        worker.job = None
+        print(f"ffrepro: job {idx} ({' '.join(filter_overrides(overrides))}) failed: its worker "
+              f"process {worker.process.pid} died ({how})", file=sys.stderr, flush=True)
+        try:
+            tracking.setup(self.config.tracking)  # marks its runs KILLED, one line each
+        except tracking.TrackingError:
+            pass
+        fail_sweep(self.config.hydra.sweep.dir, self.config.tracking)
+
+    def stop(self, signum: int) -> None:
+        """Stop every worker with ``signum``; wait for them to end their runs (killed after
+        ``GRACE_SECONDS``); the runs of this sweep's jobs that ended KILLED, or that were left
+        RUNNING, go into the main process's one line."""
+        for sig in STOP_SIGNALS:  # a second Ctrl-C must not cut this short
+            signal.signal(sig, signal.SIG_IGN)
+        for worker in self.workers:
+            if worker.process.is_alive():
+                try:
+                    os.kill(worker.process.pid, signum)
+                except ProcessLookupError:
+                    pass
+        for worker in self.workers:
+            worker.process.join(GRACE_SECONDS)
+            if worker.process.is_alive():
+                worker.process.kill()
+                worker.process.join()
+            worker.job = None
+        _note_killed_runs(self.config)
+
+    def close(self) -> None:
+        for worker in self.workers:
+            if worker.process.is_alive():
+                try:
+                    worker.conn.send(None)
+                except OSError:
+                    pass
+        for worker in self.workers:
+            worker.process.join(GRACE_SECONDS)
+            if worker.process.is_alive():
+                worker.process.kill()
+                worker.process.join()
+            worker.conn.close()
+
+
+def _note_killed_runs(config: DictConfig) -> None:
+    """The sweep's job runs that its workers ended KILLED, and any they left RUNNING (ended
+    KILLED now), into :data:`ffrepro.tracking._KILLED` (the one line of the interrupt)."""
+    from mlflow.entities import RunStatus
+    from mlflow.tracking import MlflowClient
+
+    from ffrepro import tracking
+
+    parent = tracking.parent_run_id(config.hydra.sweep.dir)
+    if parent is None:
+        return
+    try:
+        client = MlflowClient()
+        experiment = client.get_experiment_by_name(config.tracking.experiment)
+        found = client.search_runs(
+            [experiment.experiment_id], f"tags.mlflow.parentRunId = '{parent}'",
+            max_results=1000,
+        )  # fmt: skip
+        for run in reversed(found):  # (the newest first)
+            if run.info.status not in ("KILLED", "RUNNING"):
+                continue
+            if run.info.status == "RUNNING":
+                client.set_terminated(run.info.run_id, RunStatus.to_string(RunStatus.KILLED))
+            tracking._KILLED.append(run.info.run_id)
+    except Exception as err:  # the store may be what failed: the line says what it can
+        print(f"ffrepro: could not read the sweep's job runs: {err}", file=sys.stderr)
+
+
+def _die_with_parent(parent: int) -> None:
+    """End this worker (SIGKILL) when the sweep's main process ends, however it ends."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(1, int(signal.SIGKILL), 0, 0, 0) != 0:  # PR_SET_PDEATHSIG
+            raise OSError
+    except (OSError, AttributeError):
+        import threading
+        import time
+
+        def watch():
+            while os.getppid() == parent:
+                time.sleep(1.0)
+            os.kill(os.getpid(), signal.SIGKILL)
+
+        threading.Thread(target=watch, daemon=True).start()
+    if os.getppid() != parent:  # it ended before the line above
+        os.kill(os.getpid(), signal.SIGKILL)
+
+
+def _work(conn, context: bytes, parent: int) -> None:
+    """A worker: run the jobs it is sent, one at a time, until it is sent None."""
+    _die_with_parent(parent)
+    from ffrepro import tracking
+
+    tracking.quiet_stops()  # the main process prints the line of an interrupt
+    code = 0
+    try:
+        with tracking.stop_on_signals():
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
+            _serve(conn, context)
+    except SystemExit as err:
+        code = err.code if isinstance(err.code, int) else 1
+        try:
+            conn.send(("exit", code))
+        except OSError:
+            pass
+    sys.exit(code)
+
+
+def _serve(conn, context: bytes) -> None:
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.core.singleton import Singleton
+    from hydra.core.utils import run_job
+    import cloudpickle
+    from omegaconf import open_dict
+
+    hydra_context, config, task_function, singleton_state = cloudpickle.loads(context)
+    setup_globals()
+    Singleton.set_state(singleton_state)
+    while (job := conn.recv()) is not None:
+        idx, overrides = job
+        sweep_config = hydra_context.config_loader.load_sweep_config(config, overrides)
+        with open_dict(sweep_config):
+            sweep_config.hydra.job.id = f"{sweep_config.hydra.job.name}_{idx}"
+            sweep_config.hydra.job.num = idx
+        HydraConfig.instance().set_config(sweep_config)
+        ret = run_job(hydra_context=hydra_context, task_function=task_function,
+                      config=sweep_config, job_dir_key="hydra.sweep.dir",
+                      job_subdir_key="hydra.sweep.subdir")  # fmt: skip
+        try:
+            blob = cloudpickle.dumps(ret)
+        except Exception:  # an exception that does not pickle: its text does
+            ret.return_value = RuntimeError(repr(ret._return_value))
+            blob = cloudpickle.dumps(ret)
+        conn.send(("done", blob))
