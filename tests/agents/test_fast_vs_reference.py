@@ -121,3 +121,43 @@ def test_runtime_matches_reference(make_cfg, map_seed, slip_prob, switches):
             np.testing.assert_array_equal(ep.width_sum[v, t], rec["width_sum"])
             np.testing.assert_allclose(ep.reward[v, t], rec["reward"], atol=1e-9)
             np.testing.assert_allclose(fast.q[v, t], q, atol=1e-9)
+
+
+@pytest.mark.parametrize("map_seed, switches", [(4, []), (6, [UNCHECKED, RESET])])
+def test_the_runtime_loops_recording_hook_traces_the_steps_of_the_reference(make_cfg, map_seed,
+                                                                           switches):
+    """Fig. 9's trace: the compiled loop with its hook on records, step by step, the rows the
+    reference's ``trace`` gets (the state as row and column there), for one test picked out of
+    two; with the hook off it runs the same steps."""
+    cfg = make_cfg("curriculum=on", *SMALL, *CL_SMALL, *switches)
+    world = build_world(generate(9, 0.15, map_seed))
+    settings = PretrainSettings.from_config(cfg.curriculum, cfg.model, cfg.qlearning)
+    prm = Params.from_config(cfg)
+    seeds = np.random.SeedSequence(11).spawn(2)
+    pre = pretrain(world, settings, prm, cfg.model, seeds, quiet=True)
+    variants = [v for v in variants_from_config(cfg.agent.variants) if v.fear_field]
+    slips = np.repeat([0, 1, 0, 2, 0, 3], 5)
+    fast = adapt(world, pre, variants, slips, prm, cfg.model, cfg.exploration.k_b, seeds,
+                 tests=[1], trace=True)  # fmt: skip
+    plain = adapt(world, pre, variants, slips, prm, cfg.model, cfg.exploration.k_b, seeds)
+    assert fast.trace.shape[:2] == (len(variants), 1) and plain.trace is None
+    for v, variant in enumerate(variants):
+        model = DynamicsModels(1, [0], epochs=cfg.model.epochs)
+        model.load_state_dict({k: x[1:2] if np.ndim(x) else x for k, x in pre.model_state.items()})
+        cells = predicted_cells(model.displacement_table(np.array([0]))[0])
+        rows: list[tuple] = []
+        rec = reference.run_robot(
+            world.holes, pre.q[1].copy(), cells, variant, slips, prm,
+            lane_state(child(seeds[1], RUNTIME_STREAM)), model=model, lane=0,
+            buffer_size=cfg.model.buffer_size, k_b=cfg.exploration.k_b, trace=rows,
+        )  # fmt: skip
+        expected = np.array(rows, np.int64)
+        steps = fast.trace[v, 0][: sum(rec["steps"])]
+        assert len(steps) == len(expected) == fast.episodes.steps[v, 0].sum()
+        assert not fast.trace[v, 0][len(steps):].any()  # (a shorter lane's rows end in zeros)
+        row, col = np.divmod(steps[:, 1], world.holes.shape[1])
+        got = np.column_stack([steps[:, 0], row, col, steps[:, 2:]])
+        np.testing.assert_array_equal(got, expected, err_msg=variant.name)
+        assert (expected[:, 5] > 0).any() and (expected[:, 6:] > 0).any()  # blocks and widths
+        np.testing.assert_array_equal(fast.episodes.outcome[v, 0], plain.episodes.outcome[v, 1])
+        np.testing.assert_array_equal(fast.q[v, 0], plain.q[v, 1])

@@ -34,6 +34,7 @@ class RuntimeResult:
     retraining_rounds: int
     loop_call_seconds: np.ndarray  # time in each call of the compiled loop (rounds + 1 calls)
     retraining_seconds: float  # in batched model fits
+    trace: np.ndarray | None = None  # (V, T, steps, 7) every step, with adapt(..., trace=True)
 
     @property
     def loop_seconds(self) -> float:
@@ -66,7 +67,10 @@ def new_runtime_state(
     k_b: int,
     buffer_size: int,
     rng: np.ndarray,
+    trace_steps: int = 0,
 ) -> kernel.Runtime:
+    """The robots' state at the start of runtime; with ``trace_steps`` > 0 each lane records up
+    to that many steps (:data:`ffrepro.kernels.agent.TRACE_FIELDS`, Fig. 9)."""
     n_lanes = q.shape[0]
     n_states = q.shape[1]
 
@@ -106,6 +110,8 @@ def new_runtime_state(
         visit_counts=zeros(n_lanes, n_states, dtype=np.int32),  # at most k_b
         visit_looping=zeros(n_lanes),
         rng=rng,
+        trace=zeros(n_lanes, trace_steps, len(kernel.TRACE_FIELDS)),
+        trace_fill=zeros(n_lanes),
     )
     for lane in range(n_lanes):
         kernel.refresh_masks(tabs, state, lane)
@@ -139,17 +145,22 @@ def adapt(
     k_b: int,
     test_seeds: list[np.random.SeedSequence],
     on_round=None,
+    tests: list[int] | None = None,
+    trace: bool = False,
 ) -> RuntimeResult:
     """Run all ``variants`` x tests through the per-episode slip levels ``slips``.
 
     Every variant of a test uses the same random stream (common random numbers), so differences
     between variants come from the method, not from luck. ``on_round(episodes_done)`` is called
-    after every retraining round (progress reporting).
+    after every retraining round (progress reporting). ``tests``: the test indices to run (into
+    ``pretrained`` and ``test_seeds``; default all). With ``trace``, every step is recorded
+    (``RuntimeResult.trace``, rows of :data:`ffrepro.kernels.agent.TRACE_FIELDS`).
     """
-    n_tests = pretrained.q.shape[0]
+    tests = np.arange(pretrained.q.shape[0]) if tests is None else np.asarray(tests)
+    n_tests = len(tests)
     n_var = len(variants)
     n_lanes = n_var * n_tests
-    test_of_lane = np.tile(np.arange(n_tests), n_var)
+    test_of_lane = np.tile(tests, n_var)
     models = pretrained.models(model_cfg, test_of_lane)
     cells = np.stack([predicted_cells(t) for t in models.displacement_table()])
     runtime_rng = [lane_seed(s, RUNTIME_STREAM) for s in test_seeds]
@@ -162,6 +173,7 @@ def adapt(
         k_b,
         model_cfg.buffer_size,
         np.array(runtime_rng, np.uint64)[test_of_lane],
+        len(slips) * prm.max_episode_steps if trace else 0,
     )
     ep = kernel.Episodes.zeros(n_lanes, len(slips))
     lake = world.lake
@@ -205,4 +217,5 @@ def adapt(
         rounds,
         np.array(call_seconds),
         fit_seconds,
+        by_variant(state.trace[:, : state.trace_fill.max()]) if trace else None,
     )

@@ -122,6 +122,13 @@ class Runtime(NamedTuple):
     visit_counts: np.ndarray  # (L, S) int32
     visit_looping: np.ndarray  # (L,) int64 states seen >= n_loop times in the buffer (ae.push)
     rng: np.ndarray  # (L,) uint64
+    trace: np.ndarray  # (L, cap, 7) int64: with cap > 0, every step's TRACE_FIELDS (Fig. 9)
+    trace_fill: np.ndarray  # (L,) int64 steps recorded in trace
+
+
+#: A recorded step (``Runtime.trace``): the state, what was proposed, what ran, which check blocked
+#: the proposal (0 none, 1 shield, 2 Fear Field) and the widths the checks used.
+TRACE_FIELDS = ("episode", "state", "proposal", "action", "blocked_by", "d_row", "d_col")
 
 
 class Episodes(NamedTuple):
@@ -214,6 +221,8 @@ def _runtime_lane(next_state, reward, flags, moved, tabs, slips, prm, rt, ep, la
     visit_buffer, visit_counts = borrow(rt.visit_buffer[lane]), borrow(rt.visit_counts[lane])
     v_fill, v_head, looping = rt.visit_fill[lane], rt.visit_head[lane], rt.visit_looping[lane]
     base_epsilon, unchecked_exploration = prm.runtime_epsilon, not prm.explore_shielded
+    trace, n_traced = borrow(rt.trace[lane]), rt.trace_fill[lane]
+    record = trace.shape[0] > 0  # (a recording hook: one test per step when off)
     total, n_steps, n_shield, n_ff, n_infeasible, w_row, w_col = 0.0, 0, 0, 0, 0, 0, 0
     n_explore = 0
     paused = 0
@@ -233,6 +242,11 @@ def _runtime_lane(next_state, reward, flags, moved, tabs, slips, prm, rt, ep, la
             a, blocked_by, infeasible = proposal, 0, False
         else:
             a, blocked_by, infeasible = choose(q, s, proposal, shield_ok, ff_ok, rng, 0)
+        if record:
+            trace[n_traced, 0], trace[n_traced, 1], trace[n_traced, 2] = e, s, proposal
+            trace[n_traced, 3], trace[n_traced, 4] = a, blocked_by
+            trace[n_traced, 5], trace[n_traced, 6] = d_row, d_col
+            n_traced += 1
         m = cells_to_move(rng, 0, slips[e], prm.slip_prob)
         s2, r, f = next_state[m - 1, s, a], reward[m - 1, s, a], flags[m - 1, s, a]
         terminated = (f & (FLAG_HOLE | FLAG_GOAL)) != 0
@@ -332,6 +346,7 @@ def _runtime_lane(next_state, reward, flags, moved, tabs, slips, prm, rt, ep, la
     rt.sample_head[lane], rt.sample_fill[lane] = head, fill
     rt.ff_version[lane], rt.rng[lane], rt.widths[lane] = version, own_rng[0], own_widths
     rt.visit_fill[lane], rt.visit_head[lane], rt.visit_looping[lane] = v_fill, v_head, looping
+    rt.trace_fill[lane] = n_traced
     rt.due[lane] = paused == 1
     return paused
 

@@ -12,12 +12,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ffrepro import plots, reference
-from ffrepro.agents.pretraining import RUNTIME_STREAM, Pretrained
-from ffrepro.agents.shield import predicted_cells
+from ffrepro import plots
+from ffrepro.agents import runtime
+from ffrepro.agents.pretraining import Pretrained
 from ffrepro.agents.variants import variant_label
 from ffrepro.job import Job
-from ffrepro.kernels.rng import lane_seed
+from ffrepro.kernels.agent import TRACE_FIELDS
 from ffrepro.stages import metrics as metrics_stage
 from ffrepro.stages import pretrain as pretrain_stage
 from ffrepro.stages import runtime as runtime_stage
@@ -33,7 +33,8 @@ def fig8_label(curriculum: bool, dense_reward: str) -> str:
 def fig9_trace(job: Job, pretrained: Pretrained, episodes_per_period: int) -> dict | None:
     """Fig. 9's run: the adaptive variant (else the first with a Fear Field) of test 0 from the
     job's pretraining, through ``FIG9_SLIPS`` of ``episodes_per_period`` episodes each, in the
-    plain-Python reference, which records every step. None without a Fear Field variant.
+    compiled runtime loop with its recording hook on (the same steps as the plain-Python
+    reference's trace, :func:`ffrepro.reference.run_robot`). None without a Fear Field variant.
 
     ``trace``: one row per step ``(episode, row, col, proposal, action, blocked_by, d_row,
     d_col)``; ``outcome``: per episode (``reference.GOAL`` ...)."""
@@ -41,18 +42,18 @@ def fig9_trace(job: Job, pretrained: Pretrained, episodes_per_period: int) -> di
     if not variants:
         return None
     variant = next((v for v in variants if v.name == "adaptive"), variants[0])
-    models = pretrained.models(job.cfg.model, [0])
-    cells = predicted_cells(models.displacement_table(np.array([0]))[0])
-    trace: list[tuple] = []
-    records = reference.run_robot(
-        job.world.holes, pretrained.q[0].copy(), cells, variant,
-        np.repeat(FIG9_SLIPS, episodes_per_period), job.params,
-        int(lane_seed(job.test_seeds[0], RUNTIME_STREAM)), model=models,
-        buffer_size=job.cfg.model.buffer_size, k_b=job.cfg.exploration.k_b, trace=trace,
+    slips = np.repeat(FIG9_SLIPS, episodes_per_period)
+    result = runtime.adapt(
+        job.world, pretrained, [variant], slips, job.params, job.cfg.model,
+        job.cfg.exploration.k_b, job.test_seeds, tests=[0], trace=True,
     )  # fmt: skip
+    steps = result.trace[0, 0]
+    width = job.world.holes.shape[1]
+    state = steps[:, TRACE_FIELDS.index("state")]
+    trace = np.column_stack([steps[:, :1], state // width, state % width, steps[:, 2:]])
     return {
-        "trace": np.array(trace, np.int64).reshape(-1, 8),
-        "outcome": np.array(records["outcome"], np.int64),
+        "trace": trace.astype(np.int64),
+        "outcome": result.episodes.outcome[0, 0].astype(np.int64),
         "variant": np.array(variant.name),
         "episodes_per_period": np.array(episodes_per_period),
     }

@@ -19,7 +19,8 @@ outlive a killed sweep). Here the sweep's main process owns its workers:
   sweep with its exit code, as under the basic launcher.
 
 Workers are started with ``spawn`` (a fresh interpreter: no inherited SQLite connection or
-threads) and reused for the next job; Hydra's context reaches them by cloudpickle, as it reaches joblib's.
+threads) and reused for the next job; Hydra's context reaches them by cloudpickle, as it reaches
+joblib's.
 """
 
 from __future__ import annotations
@@ -28,8 +29,8 @@ import logging
 import os
 import signal
 import sys
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
 
 from hydra.core.utils import JobReturn, configure_log, filter_overrides, setup_globals
 from hydra.plugins.launcher import Launcher
@@ -57,8 +58,8 @@ class ParallelLauncher(Launcher):
 
     def launch(self, job_overrides: Sequence[Sequence[str]], initial_job_idx: int
                ) -> Sequence[JobReturn]:  # fmt: skip
-        from hydra.core.singleton import Singleton
         import cloudpickle
+        from hydra.core.singleton import Singleton
 
         setup_globals()
         assert self.config is not None and self.hydra_context is not None
@@ -289,10 +290,10 @@ def _work(conn, context: bytes, parent: int) -> None:
 
 
 def _serve(conn, context: bytes) -> None:
+    import cloudpickle
     from hydra.core.hydra_config import HydraConfig
     from hydra.core.singleton import Singleton
     from hydra.core.utils import run_job
-    import cloudpickle
     from omegaconf import open_dict
 
     hydra_context, config, task_function, singleton_state = cloudpickle.loads(context)
