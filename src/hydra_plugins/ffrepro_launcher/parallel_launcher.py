@@ -17,6 +17,9 @@ outlive a killed sweep). Here the sweep's main process owns its workers:
   with 1 and builds no report.
 - A job that exits (an invalid config, a missing input: ffrepro's one-line exits) stops the
   sweep with its exit code, as under the basic launcher.
+- On a cold Numba cache each worker first compiles one half of the compiled code
+  (:mod:`ffrepro.warmup`), so that the halves compile at the same time instead of each worker
+  compiling everything.
 
 Workers are started with ``spawn`` (a fresh interpreter: no inherited SQLite connection or
 threads) and reused for the next job; Hydra's context reaches them by cloudpickle, as it reaches
@@ -79,7 +82,15 @@ class ParallelLauncher(Launcher):
         context = cloudpickle.dumps(
             (self.hydra_context, self.config, self.task_function, Singleton.get_state())
         )
-        pool = _Pool(min(n_jobs, len(jobs)), context, self.config)
+        size = min(n_jobs, len(jobs))
+        parts: tuple[str, ...] = ()
+        if size > 1:
+            from ffrepro import warmup
+
+            if warmup.cold():  # each worker compiles one half first (ffrepro.warmup)
+                parts = warmup.PARTS
+                log.info("Numba cache cold: the workers compile pretraining and runtime first")
+        pool = _Pool(size, context, self.config, parts)
         try:
             return pool.run(jobs)
         except KeyboardInterrupt as err:  # SIGINT or SIGTERM, here or in a worker
@@ -94,13 +105,13 @@ class ParallelLauncher(Launcher):
 
 
 class _Worker:
-    def __init__(self, ctx, context: bytes):
+    def __init__(self, ctx, context: bytes, part: str | None = None):
         self.conn, child = ctx.Pipe()
         # the worker starts with SIGINT and SIGTERM held, and takes them once its handlers are in
         # place: a signal during its start-up is acted on, without a traceback
         held = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
         try:
-            self.process = ctx.Process(target=_work, args=(child, context, os.getpid()),
+            self.process = ctx.Process(target=_work, args=(child, context, os.getpid(), part),
                                        name="ffrepro-worker")  # fmt: skip
             self.process.start()
         finally:
@@ -112,13 +123,14 @@ class _Worker:
 class _Pool:
     """``size`` workers; :meth:`run` hands jobs out in order and returns their results."""
 
-    def __init__(self, size: int, context: bytes, config: DictConfig):
+    def __init__(self, size: int, context: bytes, config: DictConfig, parts: tuple[str, ...]):
         import multiprocessing
 
         self.ctx = multiprocessing.get_context("spawn")
         self.context = context
         self.config = config
-        self.workers = [_Worker(self.ctx, context) for _ in range(size)]
+        self.workers = [_Worker(self.ctx, context, parts[i % len(parts)] if parts else None)
+                        for i in range(size)]  # fmt: skip
 
     def run(self, jobs: list[tuple[int, list[str]]]) -> list[JobReturn]:
         from multiprocessing.connection import wait
@@ -269,8 +281,9 @@ def _die_with_parent(parent: int) -> None:
         os.kill(os.getpid(), signal.SIGKILL)
 
 
-def _work(conn, context: bytes, parent: int) -> None:
-    """A worker: run the jobs it is sent, one at a time, until it is sent None."""
+def _work(conn, context: bytes, parent: int, part: str | None) -> None:
+    """A worker: compile ``part`` (:mod:`ffrepro.warmup`), then run the jobs it is sent, one at a
+    time, until it is sent None."""
     _die_with_parent(parent)
     from ffrepro import tracking
 
@@ -279,6 +292,10 @@ def _work(conn, context: bytes, parent: int) -> None:
     try:
         with tracking.stop_on_signals():
             signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
+            if part:
+                from ffrepro.warmup import compile_part
+
+                compile_part(part)
             _serve(conn, context)
     except SystemExit as err:
         code = err.code if isinstance(err.code, int) else 1

@@ -1,0 +1,94 @@
+"""Compile ahead: ``python -m ffrepro.warmup`` fills the Numba cache with the machine code a job
+runs, so that the first sweep after an install (or after an edit of the model code, which starts
+a new cache folder) does not spend its first minute compiling.
+
+The compiled code falls in two halves that share little: pretraining (its loop, the greedy
+check, the dynamics models' training) and runtime (its loop with the shield and Fear Field
+tables, and the retraining). Each half is compiled in a process of its own, both at once, by
+running a few steps of it on the 12 x 12 lake: the same types as a job's, so the same machine
+code. The parallel launcher does the same on a cold cache, one half per worker, before its
+workers' first jobs (:func:`cold`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+PARTS = ("pretraining", "runtime")
+#: A small job: the paper's config on the 12 x 12 lake, a few episodes of everything.
+SMALL = ["env=lake12", "tests=1", "curriculum.n_e=2", "curriculum.tasks=10",
+         "curriculum.episodes_after=10", "model.epochs=2", "model.given_model_samples=40",
+         "model.n_dataset=30", "env.max_episode_steps=40"]  # fmt: skip
+#: Machine code whose presence in the cache means it is warm (written last by each half).
+MARKERS = ("agent.pretrain_steps", "agent.runtime_steps")
+
+
+def cold() -> bool:
+    """Whether the Numba cache folder of this code version holds neither loop yet."""
+    import numba
+
+    import ffrepro
+
+    ffrepro.use_versioned_numba_cache()
+    folder = Path(numba.config.CACHE_DIR)
+    return not any(any(folder.rglob(f"{name}-*.nbi")) for name in MARKERS)
+
+
+def compile_part(part: str) -> None:
+    """Run a few steps of ``part`` (one of :data:`PARTS`) on the small lake, compiling it."""
+    import numpy as np
+    from hydra import compose, initialize_config_dir
+
+    from ffrepro import CONF_DIR
+    from ffrepro.agents.pretraining import Pretrained, PretrainSettings, fit_given_models, pretrain
+    from ffrepro.agents.runtime import adapt
+    from ffrepro.agents.variants import variants_from_config
+    from ffrepro.envs.maps import load_map
+    from ffrepro.kernels.agent import Params
+    from ffrepro.world import build_world
+
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+        cfg = compose("config", overrides=SMALL)
+    world = build_world(load_map("lake12"))
+    prm = Params.from_config(cfg)
+    seeds = np.random.SeedSequence(0).spawn(1)
+    if part == "pretraining":
+        settings = PretrainSettings.from_config(cfg.curriculum, cfg.model, cfg.qlearning)
+        pretrain(world, settings, prm, cfg.model, seeds, quiet=True)
+        return
+    models = fit_given_models(world, seeds, cfg.model, cfg.model.given_model_samples)
+    zeros = np.zeros((1, world.n_states))
+    pretrained = Pretrained(np.zeros((1, world.n_states, 4)), models.state_dict(), zeros, zeros,
+                            zeros, zeros, np.zeros(1), np.zeros(1))  # fmt: skip
+    variants = variants_from_config(cfg.agent.variants)
+    slips = np.repeat([0, 3], 5)
+    adapt(world, pretrained, variants, slips, prm, cfg.model, cfg.exploration.k_b, seeds,
+          trace=True)  # fmt: skip
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(
+        prog="python -m ffrepro.warmup", description=__doc__.split("\n\n")[0]
+    )
+    parser.add_argument("--part", choices=PARTS, help="compile one half in this process")
+    args = parser.parse_args(argv)
+    if args.part:
+        compile_part(args.part)
+        return
+    start = time.perf_counter()
+    env = os.environ | {"MLFLOW_DISABLE_TELEMETRY": "true"}
+    procs = [subprocess.Popen([sys.executable, "-m", "ffrepro.warmup", "--part", part], env=env)
+             for part in PARTS]  # fmt: skip
+    codes = [p.wait() for p in procs]
+    if any(codes):
+        sys.exit(f"ffrepro: warm-up failed (exit codes {codes})")
+    print(f"warmup: compiled in {time.perf_counter() - start:.1f} s")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,41 @@
+"""Compile ahead (``python -m ffrepro.warmup``): what it compiles is what a job runs."""
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+COLD = "from ffrepro import warmup; print(warmup.cold())"
+
+
+def _env(tmp_path, **extra) -> dict:
+    env = {k: v for k, v in os.environ.items() if k not in ("MLFLOW_TRACKING_URI", "FFREPRO_STORE")}
+    return env | {"NUMBA_CACHE_DIR": str(tmp_path / "numba"), "MLFLOW_DISABLE_TELEMETRY": "true"
+                  } | extra  # fmt: skip
+
+
+def _run(args, tmp_path, **extra) -> subprocess.CompletedProcess:
+    out = subprocess.run([sys.executable, *args], cwd=tmp_path, env=_env(tmp_path, **extra),
+                         capture_output=True, text=True, timeout=900)  # fmt: skip
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
+    return out
+
+
+@pytest.mark.slow
+def test_after_the_warmup_a_job_compiles_nothing(tmp_path):
+    """On an empty Numba cache the warm-up compiles both halves; a job of both curricula (the
+    small lake: the same types as the paper's) then loads every loop from the cache and saves
+    none (Numba's NUMBA_DEBUG_CACHE says which)."""
+    assert _run(["-c", COLD], tmp_path).stdout.strip() == "True"
+    _run(["-m", "ffrepro.warmup"], tmp_path)
+    assert _run(["-c", COLD], tmp_path).stdout.strip() == "False"
+    job = ["-m", "ffrepro", "experiment=smoke", "tests=1", "report.fig9_episodes_per_period=5",
+           f"paths.store={tmp_path / 'store'}"]  # fmt: skip
+    for curriculum in ("on", "off"):
+        out = _run([*job, f"curriculum={curriculum}"], tmp_path, NUMBA_DEBUG_CACHE="1")
+        saved = [line for line in out.stdout.splitlines() if "[cache] data saved" in line]
+        loaded = [line for line in out.stdout.splitlines() if "[cache] data loaded" in line]
+        assert not saved, saved
+        assert any("runtime_steps" in line for line in loaded)
+        assert any("pretrain_steps" in line for line in loaded)
