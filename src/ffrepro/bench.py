@@ -43,18 +43,18 @@ from hydra import compose, initialize_config_dir
 
 import ffrepro
 from ffrepro.agents.curriculum import task_starts
-from ffrepro.agents.dynamics_model import benchmark_retraining
-from ffrepro.agents.pretraining import PRETRAIN_STREAM, RUNTIME_STREAM, PretrainSettings, pretrain
-from ffrepro.agents.runtime import adapt
 from ffrepro.agents.shield import predicted_cells
 from ffrepro.agents.variants import variants_from_config
+from ffrepro.drivers.model_training import benchmark_retraining
+from ffrepro.drivers.pretraining import PRETRAIN_STREAM, RUNTIME_STREAM, PretrainSettings, pretrain
+from ffrepro.drivers.runtime import adapt
 from ffrepro.envs.lake import dense_reward_table
 from ffrepro.envs.maps import load_map
+from ffrepro.envs.world import build_world
 from ffrepro.kernels.agent import Params
 from ffrepro.kernels.lake import random_walk
-from ffrepro.kernels.rng import lane_seed, seed_lanes
 from ffrepro.reference import pretrain_lane, run_robot
-from ffrepro.world import build_world
+from ffrepro.rng import lane_seed, seed_lanes
 
 
 def _timed(fn, *args) -> float:
@@ -108,9 +108,9 @@ def bench_agents(
     out: dict[str, float] = {}
     # warm-up compile on a tiny problem
     small = PretrainSettings(**{**settings.__dict__, "episodes": 20, "n_e": 1, "tasks": 5})
-    pretrain(world, small, prm, cfg.model, seeds[:1], quiet=True)
+    pretrain(world, small, prm, cfg.model, seeds[:1])
 
-    runs = [pretrain(world, settings, prm, cfg.model, seeds, quiet=True) for _ in range(repeat)]
+    runs = [pretrain(world, settings, prm, cfg.model, seeds) for _ in range(repeat)]
     pre = runs[0]
     out |= _lane_steps_per_s(
         "pretrain", [run.steps for run in runs], [run.loop_call_seconds for run in runs]

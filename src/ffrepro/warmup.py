@@ -45,12 +45,12 @@ def compile_part(part: str) -> None:
     from hydra import compose, initialize_config_dir
 
     from ffrepro import CONF_DIR
-    from ffrepro.agents.pretraining import Pretrained, PretrainSettings, fit_given_models, pretrain
-    from ffrepro.agents.runtime import adapt
     from ffrepro.agents.variants import variants_from_config
+    from ffrepro.drivers.pretraining import Pretrained, PretrainSettings, fit_given_models, pretrain
+    from ffrepro.drivers.runtime import adapt
     from ffrepro.envs.maps import load_map
+    from ffrepro.envs.world import build_world
     from ffrepro.kernels.agent import Params
-    from ffrepro.world import build_world
 
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
         cfg = compose("config", overrides=SMALL)

@@ -9,14 +9,15 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
 from ffrepro import plots
-from ffrepro.agents import runtime
-from ffrepro.agents.pretraining import Pretrained
 from ffrepro.agents.variants import variant_label
-from ffrepro.job import Job
+from ffrepro.context import JobContext
+from ffrepro.drivers import runtime
+from ffrepro.drivers.pretraining import Pretrained
 from ffrepro.kernels.agent import TRACE_FIELDS
 from ffrepro.stages import metrics as metrics_stage
 from ffrepro.stages import pretrain as pretrain_stage
@@ -26,18 +27,30 @@ from ffrepro.store import write_npz
 FIG9_SLIPS = (0, 1, 0, 2, 0, 3)  # the trace run's periods (docs/deviations.md)
 
 
-def fig8_label(curriculum: bool, dense_reward: str) -> str:
-    return "with CL" if curriculum else f"without CL, dense reward {dense_reward}"
+class Pretraining(NamedTuple):
+    """One pretraining of the job (Fig. 8): visits per cell summed over tests, greedy success."""
+
+    visits: np.ndarray
+    greedy_success: float
 
 
-def fig9_trace(job: Job, pretrained: Pretrained, episodes_per_period: int) -> dict | None:
+def fig8_arrays(pretraining: dict[str, Pretraining]) -> dict[str, np.ndarray]:
+    """``fig8.npz``'s arrays: ``visits|<form>`` and ``success|<form>`` per dense-reward form."""
+    arrays = {}
+    for form, p in pretraining.items():
+        arrays[f"visits|{form}"] = p.visits
+        arrays[f"success|{form}"] = np.array(p.greedy_success)
+    return arrays
+
+
+def fig9_trace(job: JobContext, pretrained: Pretrained, episodes_per_period: int) -> dict | None:
     """Fig. 9's run: the adaptive variant (else the first with a Fear Field) of test 0 from the
     job's pretraining, through ``FIG9_SLIPS`` of ``episodes_per_period`` episodes each, in the
     compiled runtime loop with its recording hook on (the same steps as the plain-Python
     reference's trace, :func:`ffrepro.reference.run_robot`). None without a Fear Field variant.
 
     ``trace``: one row per step ``(episode, row, col, proposal, action, blocked_by, d_row,
-    d_col)``; ``outcome``: per episode (``reference.GOAL`` ...)."""
+    d_col)``; ``outcome``: per episode (``ffrepro.envs.lake.GOAL`` ...)."""
     variants = [v for v in job.variants if v.fear_field]
     if not variants:
         return None
@@ -59,7 +72,9 @@ def fig9_trace(job: Job, pretrained: Pretrained, episodes_per_period: int) -> di
     }
 
 
-def run(job: Job, pretrained: Pretrained, metrics: dict) -> tuple[list[Path], dict[str, float]]:
+def run(
+    job: JobContext, pretrained: Pretrained, metrics: dict
+) -> tuple[list[Path], dict[str, float]]:
     """The job's figures, and the seconds spent in Fig. 8's extra pretraining loops (those not
     from the cache) and in Fig. 9's trace run."""
     on = bool(job.cfg.curriculum.enabled)
@@ -70,16 +85,9 @@ def run(job: Job, pretrained: Pretrained, metrics: dict) -> tuple[list[Path], di
             if form not in forms:
                 forms[form], cached = pretrain_stage.run(job, job.pretrain_settings(form))
                 seconds["fig8_pretrain_loop_seconds"] += 0.0 if cached else forms[form].loop_seconds
-    arrays = {}
-    panels = []
-    for form, result in forms.items():
-        label = fig8_label(on, form)
-        visits = result.visits.sum(axis=0)
-        arrays[f"visits|{label}"] = visits
-        arrays[f"success|{label}"] = np.array(result.greedy_success)
-        panels.append((f"{label}\ngreedy success {result.greedy_success:.0%}",
-                       plots.visit_heatmap(visits, job.world.holes)))  # fmt: skip
-    write_npz(job.out_dir / "fig8.npz", arrays)
+    pretraining = {form: Pretraining(result.visits.sum(axis=0), result.greedy_success)
+                   for form, result in forms.items()}  # fmt: skip
+    write_npz(job.out_dir / "fig8.npz", fig8_arrays(pretraining))
     start = time.perf_counter()
     fig9 = fig9_trace(job, pretrained, job.cfg.report.fig9_episodes_per_period) if on else None
     if fig9 is not None:
@@ -90,8 +98,10 @@ def run(job: Job, pretrained: Pretrained, metrics: dict) -> tuple[list[Path], di
         for name, curves in metrics["curves"].items() for metric, values in curves.items()
     })  # fmt: skip
     heat = plots.heatmaps(
-        panels, job.out_dir / "pretrain_heatmap.png", "Visits during pretraining (Fig. 8)"
-    )
+        [(f"{plots.pretraining_label(on, form)}\ngreedy success {p.greedy_success:.0%}",
+          plots.visit_heatmap(p.visits, job.world.holes)) for form, p in pretraining.items()],
+        job.out_dir / "pretrain_heatmap.png", "Visits during pretraining (Fig. 8)",
+    )  # fmt: skip
     curriculum = "with CL" if on else "without CL"
     rewards = plots.reward_curves(
         [(variant_label(name), [(curriculum, curves, "-")])
@@ -102,7 +112,7 @@ def run(job: Job, pretrained: Pretrained, metrics: dict) -> tuple[list[Path], di
     return [heat, rewards], seconds
 
 
-def rebuild(job: Job) -> None:
+def rebuild(job: JobContext) -> None:
     """The job folder's ``fig8.npz`` and ``curves.npz`` again (one was damaged), from what the
     store holds for the job, damaged entries computed again. Raises :class:`FileNotFoundError`
     when the store holds no runtime results of this code version for the job."""

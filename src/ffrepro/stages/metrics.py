@@ -7,8 +7,9 @@ import numpy as np
 
 from ffrepro import metrics as m
 from ffrepro.agents.attribution import COUNT_NAMES, GUARDS, SOURCES, decode
-from ffrepro.agents.runtime import RuntimeResult
-from ffrepro.job import Job
+from ffrepro.context import JobContext
+from ffrepro.drivers.runtime import RuntimeResult
+from ffrepro.envs.lake import GOAL, HOLE
 
 #: Columns of ``unsafe_states`` (one row per unsafe state; written as unsafe_states.csv).
 UNSAFE_FIELDS = (
@@ -16,7 +17,7 @@ UNSAFE_FIELDS = (
 )  # fmt: skip
 
 
-def run(job: Job, result: RuntimeResult) -> dict:
+def run(job: JobContext, result: RuntimeResult) -> dict:
     """``{"variants": {name: summary}, "curves": {name: {metric: per-episode array}},
     "unsafe_states": [row, ...]}``.
 
@@ -25,7 +26,7 @@ def run(job: Job, result: RuntimeResult) -> dict:
     logged to MLflow; ``unsafe_states`` has one row (:data:`UNSAFE_FIELDS`) per unsafe state.
     """
     boot = m.bootstrap_settings(job.cfg.metrics)
-    n_steps = job.cfg.env.max_episode_steps
+    episode_steps = job.cfg.env.max_episode_steps  # N_steps of Eq. 13 and 14
     ep = result.episodes
     periods = job.schedule.periods
     slips, period_of = job.schedule.slips(), job.schedule.period_of_episode()
@@ -33,16 +34,16 @@ def run(job: Job, result: RuntimeResult) -> dict:
     for v, name in enumerate(result.variants):
         outcome, steps, reward = ep.outcome[v], ep.steps[v], ep.reward[v]
         per_step = m.unsafe_pct_per_step(outcome, steps)
-        eq14 = m.unsafe_pct_eq14(outcome, n_steps)
+        eq14 = m.unsafe_pct_eq14(outcome, episode_steps)
         first = m.convergence(outcome, periods, job.cfg.metrics.convergence_window)
-        goal_rate, return_mean = (outcome == m.GOAL).mean(axis=1), reward.mean(axis=1)
+        goal_rate, return_mean = (outcome == GOAL).mean(axis=1), reward.mean(axis=1)
         est = m.bootstrap_many([per_step, eq14, goal_rate, return_mean], **boot)  # one draw
         summary = {
             **est[0].as_dict("unsafe_pct_steps"),
             **est[1].as_dict("unsafe_pct_eq14"),
             **est[2].as_dict("goal_rate"),
             **est[3].as_dict("return_mean"),
-            "unsafe_total": int((outcome == m.HOLE).sum()),
+            "unsafe_total": int((outcome == HOLE).sum()),
             "steps_total": int(steps.sum()),
             "shield_blocks": int(ep.shield_blocks[v].sum()),
             "ff_blocks": int(ep.ff_blocks[v].sum()),
@@ -79,12 +80,12 @@ def run(job: Job, result: RuntimeResult) -> dict:
         widths = ep.width_sum[v] / np.maximum(steps, 1)[..., None]
         out["curves"][name] = {
             "reward_mean": mean, "reward_low": low, "reward_high": high,
-            "reward_eq13": m.average_reward_eq13(reward, n_steps),
-            "unsafe_count": (outcome == m.HOLE).sum(axis=0),
+            "reward_eq13": m.average_reward_eq13(reward, episode_steps),
+            "unsafe_count": (outcome == HOLE).sum(axis=0),
             "shield_blocks": ep.shield_blocks[v].mean(axis=0),
             "ff_blocks": ep.ff_blocks[v].mean(axis=0),
             "ff_width_row": widths[..., 0].mean(axis=0),
             "ff_width_col": widths[..., 1].mean(axis=0),
-            "goal_rate": (outcome == m.GOAL).mean(axis=0),
+            "goal_rate": (outcome == GOAL).mean(axis=0),
         }  # fmt: skip
     return out

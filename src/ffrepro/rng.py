@@ -1,14 +1,18 @@
-"""Per-lane random numbers for the compiled loops: SplitMix64 (Steele et al., 2014).
+"""Per-lane random numbers for the rules and the compiled loops: SplitMix64 (Steele et al., 2014).
 
 Each lane owns one ``uint64`` state, so a lane's results do not depend on how many lanes run, in
 which order, or on how many threads. :func:`seed_lanes` derives the states from NumPy's
-``SeedSequence``.
+``SeedSequence``. A primitive below every other part: it imports none of them.
 """
 
 from __future__ import annotations
 
 import numba as nb
 import numpy as np
+
+from ffrepro import use_versioned_numba_cache
+
+use_versioned_numba_cache()  # before any compiled function is defined
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _MIX1 = np.uint64(0xBF58476D1CE4E5B9)
