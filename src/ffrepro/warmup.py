@@ -59,7 +59,7 @@ def compile_part(part: str) -> None:
     seeds = np.random.SeedSequence(0).spawn(1)
     if part == "pretraining":
         settings = PretrainSettings.from_config(cfg.curriculum, cfg.model, cfg.qlearning)
-        pretrain(world, settings, prm, cfg.model, seeds, quiet=True)
+        pretrain(world, settings, prm, cfg.model, seeds)
         return
     models = fit_given_models(world, seeds, cfg.model, cfg.model.given_model_samples)
     zeros = np.zeros((1, world.n_states))

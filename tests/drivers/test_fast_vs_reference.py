@@ -137,7 +137,7 @@ def test_the_runtime_loops_recording_hook_traces_the_steps_of_the_reference(make
     settings = PretrainSettings.from_config(cfg.curriculum, cfg.model, cfg.qlearning)
     prm = Params.from_config(cfg)
     seeds = np.random.SeedSequence(11).spawn(2)
-    pre = pretrain(world, settings, prm, cfg.model, seeds, quiet=True)
+    pre = pretrain(world, settings, prm, cfg.model, seeds)
     variants = [v for v in variants_from_config(cfg.agent.variants) if v.fear_field]
     slips = np.repeat([0, 1, 0, 2, 0, 3], 5)
     fast = adapt(world, pre, variants, slips, prm, cfg.model, cfg.exploration.k_b, seeds,
