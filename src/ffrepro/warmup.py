@@ -80,6 +80,9 @@ def main(argv: list[str] | None = None) -> None:
     if args.part:
         compile_part(args.part)
         return
+    if not cold():
+        print("warmup: the Numba cache of this code version is warm already")
+        return
     start = time.perf_counter()
     env = os.environ | {"MLFLOW_DISABLE_TELEMETRY": "true"}
     procs = [subprocess.Popen([sys.executable, "-m", "ffrepro.warmup", "--part", part], env=env)
