@@ -180,7 +180,6 @@ class _Pool:
     def _lost(self, worker: _Worker) -> None:
         """A job whose worker died: its runs are marked KILLED now, the sweep's parent run fails,
         one line says so."""
-        from ffrepro import tracking
         from ffrepro.sweep import fail_sweep
 
         worker.process.join()
@@ -190,11 +189,8 @@ class _Pool:
         worker.job = None
         print(f"ffrepro: job {idx} ({' '.join(filter_overrides(overrides))}) failed: its worker "
               f"process {worker.process.pid} died ({how})", file=sys.stderr, flush=True)
-        try:
-            tracking.setup(self.config.tracking)  # marks its runs KILLED, one line each
-        except tracking.TrackingError:
-            pass
-        fail_sweep(self.config.hydra.sweep.dir, self.config.tracking)
+        fail_sweep(self.config.hydra.sweep.dir, self.config.tracking)  # (its store use marks
+        # the worker's runs KILLED, one line each: tracking.reap_dead_runs)
 
     def stop(self, signum: int) -> None:
         """Stop every worker with ``signum``; wait for them to end their runs (killed after
@@ -208,12 +204,7 @@ class _Pool:
                     os.kill(worker.process.pid, signum)
                 except ProcessLookupError:
                     pass
-        for worker in self.workers:
-            worker.process.join(GRACE_SECONDS)
-            if worker.process.is_alive():
-                worker.process.kill()
-                worker.process.join()
-            worker.job = None
+        self._join()
         _note_killed_runs(self.config)
 
     def close(self) -> None:
@@ -223,12 +214,18 @@ class _Pool:
                     worker.conn.send(None)
                 except OSError:
                     pass
+        self._join()
+        for worker in self.workers:
+            worker.conn.close()
+
+    def _join(self) -> None:
+        """Wait for every worker to end, killing one that takes over ``GRACE_SECONDS``."""
         for worker in self.workers:
             worker.process.join(GRACE_SECONDS)
             if worker.process.is_alive():
                 worker.process.kill()
                 worker.process.join()
-            worker.conn.close()
+            worker.job = None
 
 
 def _note_killed_runs(config: DictConfig) -> None:
