@@ -137,7 +137,7 @@ def fig9_data(job: JobData, episodes_per_period: int) -> dict | None:
                 return data
         except Damaged as err:
             set_aside(err, "running the trace again")
-    from ffrepro.context import JobContext  # the job's world and the plain-Python reference
+    from ffrepro.context import JobContext  # the job's world and its runtime settings
     from ffrepro.stages import figures as figures_stage
     from ffrepro.stages import pretrain as pretrain_stage
 
