@@ -68,8 +68,11 @@ class ParallelLauncher(Launcher):
         assert self.config is not None and self.hydra_context is not None
         n_jobs = self.n_jobs
         if not isinstance(n_jobs, int) or isinstance(n_jobs, bool) or n_jobs < 1 and n_jobs != -1:
+            from ffrepro.sweep import fail_sweep
+
             print(f"ffrepro: invalid config: hydra.launcher.n_jobs={n_jobs!r}: must be an "
                   "integer >= 1 (or -1: one per core)", file=sys.stderr)  # fmt: skip
+            fail_sweep(self.config.hydra.sweep.dir, self.config.tracking)
             sys.exit(2)
         if n_jobs == -1:
             n_jobs = os.cpu_count() or 1
