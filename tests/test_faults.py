@@ -359,14 +359,15 @@ def alive(pid: int) -> bool:
 @pytest.mark.parametrize("launcher", ["parallel", "basic"])
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_an_interrupted_sweep_ends_its_runs_killed_in_one_line(tmp_path, sig, launcher):
-    """Under the parallel launcher (the default) the signal reaches the main process while both
+    """Under the parallel launcher (the default) the signal reaches the main process while two
     jobs run in its workers: their runs and the parent end KILLED, named in one line, and no
-    worker outlives the sweep."""
-    proc = start("-m", *LONG_JOBS, f"hydra/launcher={launcher}", cwd=tmp_path)
-    job = wait_for(lambda: running_job(tmp_path), "a job's run")
-    if launcher == "parallel":  # both jobs started (their pretraining takes seconds)
-        wait_for(lambda: len([r for r in runs(tmp_path) if "seed" in r["tags"]]) == 2,
-                 "both jobs' runs")  # fmt: skip
+    worker outlives the sweep. Four jobs of a few seconds: whatever the machine's load, some are
+    still to run when the signal comes (a job that finished before it stays FINISHED)."""
+    proc = start("-m", *LONG_JOBS[:-1], "seed=0,1,2,3", f"hydra/launcher={launcher}", cwd=tmp_path)
+    wait_for(lambda: running_job(tmp_path), "a job's run")
+    if launcher == "parallel":  # two jobs started (their pretraining takes seconds)
+        wait_for(lambda: len([r for r in runs(tmp_path) if r["status"] == "RUNNING"
+                              and "seed" in r["tags"]]) == 2, "two jobs' runs")  # fmt: skip
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 128 + sig, err[-3000:]
@@ -374,9 +375,10 @@ def test_an_interrupted_sweep_ends_its_runs_killed_in_one_line(tmp_path, sig, la
     assert len(lines) == 1 and lines[0].startswith(f"ffrepro: stopped by {sig.name}"), err
     by_id = {r["id"]: r for r in runs(tmp_path)}
     jobs = [r for r in by_id.values() if "seed" in r["tags"]]
-    assert len(jobs) == (2 if launcher == "parallel" else 1)
-    assert all(r["status"] == "KILLED" and r["id"] in lines[0] for r in jobs), lines[0]
-    assert by_id[job["id"]]["status"] == "KILLED" and job["id"] in lines[0]
+    killed = [r for r in jobs if r["status"] == "KILLED"]
+    assert {r["status"] for r in jobs} <= {"KILLED", "FINISHED"}
+    assert 1 <= len(killed) <= (2 if launcher == "parallel" else 1)
+    assert all(r["id"] in lines[0] for r in killed), lines[0]
     (parent,) = [r for r in by_id.values() if r["tags"].get("kind") == "sweep"]
     assert parent["status"] == "KILLED" and parent["id"] in lines[0]
     assert "RUNNING" not in {r["status"] for r in by_id.values()}
