@@ -50,10 +50,17 @@ def ffrepro(*args, cwd: Path, env=None, check=True, timeout=300):
     return out
 
 
+def _sigint_default() -> None:
+    """A sweep started from a terminal takes SIGINT. A shell's background job (``&``, ``nohup``)
+    starts with SIGINT ignored, and ffrepro leaves it ignored, as a program should: when the
+    suite itself runs in the background, its sweeps must still be started as from a terminal."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def start(*args, cwd: Path) -> subprocess.Popen:
     return subprocess.Popen(
         [sys.executable, "-m", "ffrepro", *args], cwd=cwd, env=clean_env(),
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=_sigint_default,
     )  # fmt: skip
 
 
