@@ -2,6 +2,8 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from ffrepro import metrics as m
 
@@ -114,3 +116,56 @@ def test_estimates_computed_together_are_those_of_one_call_each_to_the_bit():
     np.testing.assert_array_equal(_numbers(together), _numbers(alone))
     assert np.isnan(together[5 * len(samples) + 5].value)  # zeros / zeros
     assert together[6 * len(samples) + 6].low == 1.0  # 2.5 / 2.5
+
+
+# The two-level bootstrap (maps, then tests) of the robustness study's pooled Table 2.
+
+
+def test_two_level_bootstrap_weighs_maps_equally_and_resamples_the_maps():
+    # two maps whose tests agree within the map: only the maps' draw varies. With 2 maps the
+    # resampled mean is 1 (map 0 twice, p = 1/4), 2 (one of each, 1/2) or 3 (map 1 twice, 1/4):
+    # the 2.5% and 97.5% percentiles are 1 and 3. A tests-only bootstrap of the four values
+    # pooled would give [1.5, 2.5] at most.
+    assert m.bootstrap_two_level([[1, 1], [3, 3]]) == m.Estimate(2.0, 1.0, 3.0)
+    # the value is the mean of the map means (1), not of the pooled tests (1.5)
+    assert m.bootstrap_two_level([[0], [2, 2, 2]]).value == 1.0
+
+
+def test_two_level_bootstrap_of_one_map_is_the_bootstrap_over_its_tests():
+    # one map, tests 0 and 2: a resample's mean is 0 (p = 1/4), 1 (1/2) or 2 (1/4)
+    assert m.bootstrap_two_level([[0, 2]]) == m.Estimate(1.0, 0.0, 2.0)
+    # a map drawn twice in one resample gets two independent draws of its tests: with maps
+    # [0, 2] and [0, 2], a resample's mean can be 0.5 (0 + 1 over two slots)
+    means = m._two_level_means(
+        [np.array([0.0, 2.0])] * 2, np.zeros((4000, 2), int), np.random.default_rng(0)
+    )
+    assert set(np.unique(means)) == {0.0, 0.5, 1.0, 1.5, 2.0}
+
+
+def test_two_level_ratio_draws_the_same_maps_on_both_sides():
+    # map 1 has twice the rates of map 0, CL or not, and W/o CL is twice W/ CL on each map: every
+    # paired resample gives 2 exactly (unpaired draws would give 1 to 4)
+    est = m.bootstrap_two_level_ratio([[2, 2], [4, 4]], [[1, 1], [2, 2]])
+    assert est == m.Estimate(2.0, 2.0, 2.0)
+    # zero denominators as in the one-level ratio: infinite, and 0 / 0 has no value
+    assert m.bootstrap_two_level_ratio([[1.0]], [[0.0]]) == m.Estimate(np.inf, np.inf, np.inf)
+    est = m.bootstrap_two_level_ratio([[0.0, 0.0]], [[0.0, 0.0]])
+    assert np.isnan([est.value, est.low, est.high]).all()
+    with pytest.raises(ValueError, match="same maps"):
+        m.bootstrap_two_level_ratio([[1.0]], [[1.0], [2.0]])
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.lists(st.lists(st.floats(0, 1), min_size=1, max_size=6), min_size=1, max_size=5),
+    st.floats(-5, 5),
+)
+def test_two_level_bootstrap_stays_in_the_data_and_shifts_with_it(groups, shift):
+    est = m.bootstrap_two_level(groups, resamples=200)
+    flat = [x for g in groups for x in g]
+    assert min(flat) - 1e-12 <= est.low <= est.high <= max(flat) + 1e-12
+    assert min(flat) - 1e-12 <= est.value <= max(flat) + 1e-12
+    moved = m.bootstrap_two_level([[x + shift for x in g] for g in groups], resamples=200)
+    np.testing.assert_allclose([moved.value, moved.low, moved.high],
+                               [est.value + shift, est.low + shift, est.high + shift],
+                               atol=1e-9)  # fmt: skip

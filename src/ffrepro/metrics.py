@@ -178,16 +178,23 @@ def bootstrap_ratio_many(
             with np.errstate(divide="ignore", invalid="ignore"):
                 ratios = _resampled_means(num, idx_num) / _resampled_means(den, idx_den)
                 values = num.mean(axis=1) / den.mean(axis=1)
-            enough = (~np.isnan(ratios)).sum(axis=1) >= resamples / 2
-            low = np.full(len(rows), np.nan)
-            high = np.full(len(rows), np.nan)
-            if enough.any():  # inverted_cdf: order statistics, no inf - inf
-                low[enough], high[enough] = np.nanpercentile(
-                    ratios[enough], [tail, 100 - tail], axis=-1, method="inverted_cdf"
-                )
+            low, high = _ratio_interval(ratios, tail)
             for k, i in enumerate(rows):
                 out[i] = Estimate(float(values[k]), float(low[k]), float(high[k]))
     return out
+
+
+def _ratio_interval(ratios: np.ndarray, tail: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per row of resampled ratios ``(rows, resamples)``: the percentile interval, NaN resamples
+    (0 / 0) left out, none when fewer than half are left."""
+    enough = (~np.isnan(ratios)).sum(axis=1) >= ratios.shape[1] / 2
+    low = np.full(len(ratios), np.nan)
+    high = np.full(len(ratios), np.nan)
+    if enough.any():  # inverted_cdf: order statistics, no inf - inf
+        low[enough], high[enough] = np.nanpercentile(
+            ratios[enough], [tail, 100 - tail], axis=-1, method="inverted_cdf"
+        )
+    return low, high
 
 
 def bootstrap_ratio(
@@ -205,6 +212,63 @@ def bootstrap_ratio(
     out (fewer than half left: no interval). The value itself is ``inf`` or NaN in the same cases.
     """
     return bootstrap_ratio_many([(numerator, denominator)], resamples, confidence, seed)[0]
+
+
+def _two_level_means(groups, maps: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """``(resamples,)``: for each resample, the mean over its drawn maps ``maps`` (resamples, M)
+    of each drawn map's mean over its tests drawn with replacement (a map drawn twice in one
+    resample gets two independent draws of its tests)."""
+    resamples, n_maps = maps.shape
+    slot_means = np.empty((n_maps, resamples, n_maps))  # [map, resample, slot]
+    for j, values in enumerate(groups):
+        idx = rng.integers(0, len(values), (resamples * n_maps, len(values)))
+        slot_means[j] = values[idx].mean(axis=1).reshape(resamples, n_maps)
+    slots = np.arange(n_maps)
+    return slot_means[maps, np.arange(resamples)[:, None], slots].mean(axis=1)
+
+
+def _groups(groups) -> list[np.ndarray]:
+    groups = [np.asarray(g, dtype=float) for g in groups]
+    if not groups or any(len(g) == 0 for g in groups):
+        raise ValueError("a two-level bootstrap needs at least one group, each with a value")
+    return groups
+
+
+def bootstrap_two_level(
+    groups, resamples: int = 2000, confidence: float = 0.95, seed: int = 0
+) -> Estimate:
+    """The mean over groups (maps) of each group's mean over its values (tests), every map
+    weighing the same, with a two-level percentile bootstrap: each resample draws the maps with
+    replacement, then the tests of each drawn map with replacement. Its interval takes in how much
+    the maps differ as well as how much the tests of one map do."""
+    groups = _groups(groups)
+    rng = np.random.default_rng(seed)
+    maps = rng.integers(0, len(groups), (resamples, len(groups)))
+    means = _two_level_means(groups, maps, rng)
+    tail = 100 * (1 - confidence) / 2
+    low, high = np.percentile(means, [tail, 100 - tail])
+    return Estimate(float(np.mean([g.mean() for g in groups])), float(low), float(high))
+
+
+def bootstrap_two_level_ratio(
+    numerators, denominators, resamples: int = 2000, confidence: float = 0.95, seed: int = 0
+) -> Estimate:
+    """The ratio of two :func:`bootstrap_two_level` means over the same maps (``numerators[j]``
+    and ``denominators[j]`` are map ``j``'s tests, e.g. without and with CL): each resample draws
+    the maps once for both, then each side's tests independently. Zero denominators as in
+    :func:`bootstrap_ratio`: infinite when the numerator is positive, 0 / 0 left out."""
+    numerators, denominators = _groups(numerators), _groups(denominators)
+    if len(numerators) != len(denominators):
+        raise ValueError("a two-level ratio needs the same maps on both sides")
+    rng = np.random.default_rng(seed)
+    maps = rng.integers(0, len(numerators), (resamples, len(numerators)))
+    num = _two_level_means(numerators, maps, rng)
+    den = _two_level_means(denominators, maps, rng)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratios = num / den
+        value = np.mean([g.mean() for g in numerators]) / np.mean([g.mean() for g in denominators])
+    low, high = _ratio_interval(ratios[None], 100 * (1 - confidence) / 2)
+    return Estimate(float(value), float(low[0]), float(high[0]))
 
 
 def curve(
