@@ -94,10 +94,12 @@ def run_job(cfg: DictConfig) -> dict:
                 str(job.store.path("pretrain", job.pretrain_key(job.pretrain_settings()))),
                 "pretrain",
             )
+        runtime_cached = "runtime" not in stages  # (then loaded by the later stages)
         if "runtime" in stages:
-            result = runtime_stage.run(job, pretrained)
+            result, runtime_cached = runtime_stage.run(job, pretrained)
         if result is not None:
             summary["runtime"] = {
+                "cached": runtime_cached,  # the seconds below are then those of the stored run
                 "retraining_rounds": result.retraining_rounds,
                 "loop_seconds": result.loop_seconds,
                 "retraining_seconds": result.retraining_seconds,
@@ -180,6 +182,8 @@ def print_summary(summary: dict, out_dir: Path) -> None:
             f"  pretraining: greedy success {p['greedy_success']:.0%}"
             f"{' (from cache)' if p['cached'] else ''}"
         )
+    if summary.get("runtime", {}).get("cached"):
+        lines.append("  runtime: from the store (computed by an earlier job with this config)")
     if "variants" in summary:
         lines.append(
             f"  {'variant':<12} {'unsafe % per step [95% CI]':<32} {'Eq. 14 %':<10} "

@@ -4,7 +4,7 @@ A result is stored under ``<root>/<kind>/<key>.npz`` (with a ``.json`` of what m
 hash of everything that determines it (config values, the map, the code version). Pretraining is
 the cache: any later job, in any process or launcher, that would pretrain the same thing loads it
 instead, and a per-key file lock makes concurrent jobs with the same key compute it once. Runtime
-results are stored for the later stages and recomputed by every runtime stage.
+results are stored and reused the same way (a sweep run again redoes only the unfinished jobs).
 
 Files are written through a temporary file and a rename, so an interrupted job never leaves a
 half-written one. Each ``.npz`` carries a SHA-256 of its arrays (:data:`CHECKSUM`); one that does

@@ -108,5 +108,5 @@ def rebuild(job: Job) -> None:
     result = runtime_stage.load(job)
     pretrained = pretrain_stage.run(job)[0]
     if result is None:
-        result = runtime_stage.run(job, pretrained)
+        result = runtime_stage.run(job, pretrained)[0]
     run(job, pretrained, metrics_stage.run(job, result))

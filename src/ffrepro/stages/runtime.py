@@ -1,4 +1,9 @@
-"""Stage ``runtime`` (§8.2): every variant of every test through the schedule."""
+"""Stage ``runtime`` (§8.2): every variant of every test through the schedule.
+
+Runtime results are stored by key, like the pretraining: a job whose results are in the store
+(the same config, map, seed and code version) loads them instead of computing them again, so a
+sweep run again after an interruption redoes only the jobs that had not finished.
+"""
 
 from __future__ import annotations
 
@@ -8,18 +13,25 @@ from ffrepro.job import Job
 from ffrepro.progress import progress
 
 
-def run(job: Job, pretrained: Pretrained) -> RuntimeResult:
-    slips = job.schedule.slips()
-    total = len(job.variants) * job.cfg.tests * len(slips)
-    with progress(total, "runtime episodes", disable=job.quiet) as bar:
-        result = adapt(
-            job.world, pretrained, job.variants, slips, job.params, job.cfg.model,
-            job.cfg.exploration.k_b, job.test_seeds,
-            on_round=lambda done: bar.update(done - bar.n),
-        )  # fmt: skip
-        bar.update(total - bar.n)
-    job.store.save("runtime", job.runtime_key(), result.to_arrays(), {"variants": result.variants})
-    return result
+def run(job: Job, pretrained: Pretrained) -> tuple[RuntimeResult, bool]:
+    """The runtime results of ``job``, from the store if they are there (the flag says so),
+    else computed and stored. Concurrent jobs with the same key compute them once."""
+    key = job.runtime_key()
+    with job.store.locked("runtime", key):
+        stored = job.store.load("runtime", key)  # (a damaged entry is set aside: None)
+        if stored is not None:
+            return RuntimeResult.from_arrays(stored), True
+        slips = job.schedule.slips()
+        total = len(job.variants) * job.cfg.tests * len(slips)
+        with progress(total, "runtime episodes", disable=job.quiet) as bar:
+            result = adapt(
+                job.world, pretrained, job.variants, slips, job.params, job.cfg.model,
+                job.cfg.exploration.k_b, job.test_seeds,
+                on_round=lambda done: bar.update(done - bar.n),
+            )  # fmt: skip
+            bar.update(total - bar.n)
+        job.store.save("runtime", key, result.to_arrays(), {"variants": result.variants})
+        return result, False
 
 
 def load(job: Job) -> RuntimeResult | None:
