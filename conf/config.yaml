@@ -24,7 +24,8 @@ report:               # the sweep's report (reports/<name>/), method §10-11
   name: null                     # default: the sweep's folder name (date_time)
   sweep: latest                  # stage=report: latest, an MLflow parent run id, or a sweep folder
   fig8_forms: [none, eq15]       # extra dense-reward forms the curriculum-off job pretrains for Fig. 8
-  fig9_episodes_per_period: 60   # length of each period of the Fig. 9 trace run
+  fig9_episodes_per_period: 60   # length of each period of the Fig. 9 trace run (0: no Fig. 9)
+  job_figures: true              # each job's own PNGs (false: only the data the report draws)
 
 metrics:              # method §10
   convergence_window: 10         # w consecutive goal episodes = converged

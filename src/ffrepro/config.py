@@ -136,7 +136,8 @@ def _validate(cfg: DictConfig) -> None:
     _number(cfg, "metrics.bootstrap_resamples", 10, 10**7, integer=True)
     _number(cfg, "metrics.confidence", 0.0, 1.0, low_open=True)
     _number(cfg, "metrics.bootstrap_seed", 0, 2**63 - 1, integer=True)
-    _number(cfg, "report.fig9_episodes_per_period", 1, 100_000, integer=True)
+    _number(cfg, "report.fig9_episodes_per_period", 0, 100_000, integer=True)  # 0: no Fig. 9
+    _bool(cfg, "report.job_figures")
     if not isinstance(cfg.report.fig8_forms, ListConfig | list):
         raise ConfigError(
             f"report.fig8_forms={cfg.report.fig8_forms!r}: must be a list such as [none, eq15]"

@@ -671,9 +671,12 @@ def build(sweep_dir: Path, out: Path, metrics_cfg, report_cfg) -> Report:
     files += [p for p in (fig8(jobs, out / "fig8.png"),) if p]
     files += fig10_11(jobs, out)
     fig9_job = first_job(jobs, "on") or jobs[0]
-    files += [
-        p for p in (fig9(fig9_job, out / "fig9.png", report_cfg.fig9_episodes_per_period),) if p
-    ]
+    if report_cfg.fig9_episodes_per_period:  # 0: no Fig. 9
+        files += [
+            p for p in (fig9(fig9_job, out / "fig9.png", report_cfg.fig9_episodes_per_period),) if p
+        ]
+    else:
+        (out / "fig9.png").unlink(missing_ok=True)
     claims = judge_claims(jobs, rows, conv, boot)
     files.append(write_summary(out, rows, claims, jobs))
     return Report(files, rows, claims)

@@ -2,7 +2,9 @@
 
 The curriculum-off job also pretrains once per extra dense-reward form (``report.fig8_forms``,
 from the cache after the first time), so that one default sweep yields every panel of Fig. 8.
-The curriculum-on job runs Fig. 9's trace (``fig9.npz``), so the report only draws it.
+The curriculum-on job runs Fig. 9's trace (``fig9.npz``), so the report only draws it
+(``report.fig9_episodes_per_period=0``: no trace, no Fig. 9). ``report.job_figures=false`` leaves
+out the job's own PNGs (the data the report draws is written all the same).
 """
 
 from __future__ import annotations
@@ -80,7 +82,8 @@ def run(job: Job, pretrained: Pretrained, metrics: dict) -> tuple[list[Path], di
                        plots.visit_heatmap(visits, job.world.holes)))  # fmt: skip
     write_npz(job.out_dir / "fig8.npz", arrays)
     start = time.perf_counter()
-    fig9 = fig9_trace(job, pretrained, job.cfg.report.fig9_episodes_per_period) if on else None
+    n_fig9 = job.cfg.report.fig9_episodes_per_period  # 0: no Fig. 9
+    fig9 = fig9_trace(job, pretrained, n_fig9) if on and n_fig9 else None
     if fig9 is not None:
         write_npz(job.out_dir / "fig9.npz", fig9)
         seconds["fig9_trace_seconds"] = time.perf_counter() - start
@@ -88,6 +91,8 @@ def run(job: Job, pretrained: Pretrained, metrics: dict) -> tuple[list[Path], di
         f"{name}|{metric}": np.asarray(values)
         for name, curves in metrics["curves"].items() for metric, values in curves.items()
     })  # fmt: skip
+    if not job.cfg.report.job_figures:
+        return [], seconds
     heat = plots.heatmaps(
         panels, job.out_dir / "pretrain_heatmap.png", "Visits during pretraining (Fig. 8)"
     )
