@@ -178,7 +178,7 @@ def _validate(cfg: DictConfig) -> None:
 # --- keys nobody reads, and the folders the run writes to ---
 
 #: Where a new key is allowed: a variant of one's own (its switches are checked above).
-OPEN_KEYS = ("agent.variants.",)
+OPEN_KEYS = ("agent.variants.", "study.factors.")  # (new variants, new factors of a study)
 
 
 def _package(path: Path, text: str) -> str:

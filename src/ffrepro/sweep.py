@@ -87,6 +87,10 @@ def report_on_demand(config: DictConfig) -> Path:
 
 
 class SweepCallback(Callback):
+    def build_report(self, config: DictConfig, sweep_dir: Path, run_id: str) -> Path:
+        """The report at the sweep's end, attached to its parent run (a study builds its own)."""
+        return build_and_log(config, sweep_dir, run_id)
+
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
         _hydra_config(config)
         try:  # Hydra turns a callback's exception into a warning and launches the jobs anyway
@@ -122,7 +126,7 @@ class SweepCallback(Callback):
         client = MlflowClient()
         if config.stage in ("all", "metrics", "figures") and any(sweep_dir.glob("*/curves.npz")):
             try:
-                out = build_and_log(config, sweep_dir, run_id)
+                out = self.build_report(config, sweep_dir, run_id)
             except Exception as err:  # Hydra would turn it into a warning and exit 0
                 client.set_terminated(run_id, "FAILED")
                 tracking.closed(run_id)

@@ -1,0 +1,57 @@
+# @package _global_
+# The robustness study (issue 11): which of the paper's claims survive the choices it did not
+# publish.   python -m ffrepro -m experiment=robustness   (or bash pipelines/robustness.sh)
+# One multirun (hydra/sweeper=study expands the study section below), both curricula:
+#   replication: 8 generated 100 x 100 maps x 2 master seeds at the defaults   32 jobs
+#   one factor at a time, on maps 1-3 with master seed 0:                      54 jobs
+# 86 jobs; the report is reports/robustness/ (ffrepro.robustness).
+defaults:
+  - override /env: generated
+  - override /agent: all
+  - override /hydra/sweeper: study
+  - override /hydra/launcher: parallel   # joblib, 2 jobs at a time
+report:
+  name: robustness
+  fig8_forms: [none]            # H1 reads the no-dense-reward pretraining; eq15 only draws Fig. 8
+  fig9_episodes_per_period: 0   # no Fig. 9 trace (the study draws no Fig. 9)
+  job_figures: false            # no per-job PNGs
+study:
+  factor: null                  # a job's labels, set by the sweeper (null: the replication)
+  level: null
+  maps: [1, 2, 3, 4, 5, 6, 7, 8]   # env.generator.seed of the replication (seed 2024 is lake100)
+  seeds: [0, 1]                 # master seeds of the replication; the factors run with the first
+  curricula: ["on", "off"]
+  factor_maps: [1, 2, 3]        # the maps each factor's levels run on
+  factors:                      # key: what a level sets; levels: the default (the replication) first
+    slip3_episodes:             # the slip-3 period's length (the others stay 300)
+      levels: [300, 1000]
+      override: schedule.periods=[[0,300],[1,300],[0,300],[2,300],[0,300],[3,{level}],[0,300]]
+    shielded_exploration:
+      key: exploration.shielded
+      levels: [true, false]
+      variants: [adaptive]      # with runtime_epsilon 0 only adaptive exploration explores
+    reset_on_retrain:
+      key: fear_field.reset_on_retrain
+      levels: [false, true]
+      variants: [fear_field, adaptive]   # the variants with a Fear Field
+    runtime_epsilon:
+      key: qlearning.runtime_epsilon
+      levels: [0.0, 0.1]
+    n_e:
+      key: curriculum.n_e
+      levels: [100, 50, 200]
+      curricula: ["on"]         # only the curriculum has tasks
+    num_envs:
+      key: qlearning.num_envs
+      levels: [4, 1, 16]
+    holes:
+      key: env.generator.holes  # the hole fraction of the generated maps
+      levels: [0.12, 0.08, 0.18]
+    convergence_window:
+      key: metrics.convergence_window
+      levels: [10, 3, 20]
+      rerun: false              # from the default jobs' stored runtime results, no job of its own
+hydra:
+  callbacks:
+    sweep:                      # the sweep's callback, with the study's progress line and report
+      _target_: ffrepro.robustness.callback.StudyCallback

@@ -1,0 +1,58 @@
+"""The study's sweep callback: the single sweep's (the parent MLflow run, a failed job failing
+it), with a progress line after each job and the study's report in place of the single sweep's.
+
+``hydra.callbacks.sweep`` in ``conf/experiment/robustness.yaml``.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+from hydra.core.utils import JobReturn
+from omegaconf import DictConfig
+
+from ffrepro.robustness import grid
+from ffrepro.sweep import SweepCallback, report_dir
+
+
+def _duration(seconds: float) -> str:
+    minutes, seconds = divmod(int(round(seconds)), 60)
+    return f"{minutes} min {seconds:02d} s" if minutes else f"{seconds} s"
+
+
+def progress_line(done: int, total: int, elapsed: float) -> str:
+    """``study: 12 of 86 jobs done in 3 min 05 s, about 19 min 11 s left``."""
+    line = f"study: {done} of {total} jobs done in {_duration(elapsed)}"
+    if 0 < done < total:
+        line += f", about {_duration(elapsed / done * (total - done))} left"
+    return line
+
+
+class StudyCallback(SweepCallback):
+    def on_job_end(self, config: DictConfig, job_return: JobReturn, **kwargs: Any) -> None:
+        super().on_job_end(config, job_return, **kwargs)
+        sweep_dir = Path(config.hydra.sweep.dir)
+        plan = grid.read_plan(sweep_dir)
+        if plan is None:
+            return
+        done = sum(1 for _ in sweep_dir.glob("*/summary.json"))  # (jobs in other processes too)
+        print(progress_line(done, plan["jobs"], time.time() - plan["started"]), flush=True)
+
+    def build_report(self, config: DictConfig, sweep_dir: Path, run_id: str) -> Path:
+        """The study's report (:mod:`ffrepro.robustness.report`), attached to the parent run with
+        each claim's count at the defaults as its tags ``claim/<id>``."""
+        from mlflow.tracking import MlflowClient
+
+        from ffrepro.robustness import report
+
+        out = report_dir(config, sweep_dir)
+        files, rows = report.build(sweep_dir, out, config)
+        client = MlflowClient()
+        for path in files:
+            client.log_artifact(run_id, str(path), "report")
+        for r in (r for r in rows if r["factor"] == report.DEFAULTS):
+            client.set_tag(run_id, f"claim/{r['claim']}",
+                           f"agrees on {r['n_agree']} of {r['n_maps']} maps")  # fmt: skip
+        return out

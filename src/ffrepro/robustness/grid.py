@@ -1,0 +1,137 @@
+"""The study's jobs, from the config's ``study`` section (``conf/experiment/robustness.yaml``).
+
+Two parts, both curricula each:
+
+- the replication: every map of ``study.maps`` (``env.generator.seed``) x every master seed of
+  ``study.seeds``, at the default settings;
+- one factor at a time: for each factor of ``study.factors``, each level but its first (the
+  default, which the replication's jobs already ran) on every map of ``study.factor_maps``, with
+  the first master seed. A factor names the config ``key`` its levels set (or an ``override``
+  with ``{level}`` in it); it may name the ``variants`` it affects (the others would repeat
+  the default's results: the report takes them from the default's job) and the ``curricula`` it
+  affects; ``rerun: false`` marks a factor the report computes from the stored results.
+
+Each OFAT job carries its labels, ``study.factor`` and ``study.level``.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from omegaconf import DictConfig, OmegaConf
+
+PLAN_FILE = "study_plan.json"  # in the sweep's folder: the job count and the start time
+
+
+class StudyError(ValueError):
+    """A study section that cannot be laid out; the message names the key."""
+
+
+@dataclass(frozen=True)
+class Factor:
+    name: str  # its name in study.factors (and a job's study.factor)
+    key: str | None  # the config key a level sets (None: ``override`` says what it sets)
+    levels: tuple  # the first is the default
+    override: str  # a level's override, ``{level}`` standing for it
+    variants: tuple[str, ...] | None  # the variants it affects (None: all)
+    curricula: tuple[str, ...] | None  # the curricula it affects (None: all)
+    rerun: bool  # False: from the stored results, no job of its own
+
+    def overrides(self, level) -> list[str]:
+        return [self.override.replace("{level}", label(level))]
+
+    def setting(self, level) -> str:
+        """How the report names a level: ``exploration.shielded=false``."""
+        return f"{self.key or self.name}={label(level)}"
+
+
+def label(value) -> str:
+    """A level as it is written in an override and in the report (``true``, ``0.1``)."""
+    return str(value).lower() if isinstance(value, bool) else str(value)
+
+
+def factors(study: DictConfig) -> list[Factor]:
+    out = []
+    for name, spec in study.factors.items():
+        key = f"study.factors.{name}"
+        levels = spec.get("levels")
+        if not levels or len(levels) < 2:
+            raise StudyError(f"{key}.levels: give at least two levels, the default first")
+        if len({label(v) for v in levels}) != len(levels):
+            raise StudyError(f"{key}.levels: a level is given twice")
+        key_ = spec.get("key")
+        if not key_ and not spec.get("override"):
+            raise StudyError(f"{key}: give the config key its levels set (key:) or an override")
+        out.append(Factor(
+            name, key_, tuple(levels), spec.get("override") or f"{key_}={{level}}",
+            tuple(spec.variants) if spec.get("variants") else None,
+            tuple(spec.curricula) if spec.get("curricula") else None,
+            bool(spec.get("rerun", True)),
+        ))  # fmt: skip
+    return out
+
+
+def check_defaults(config: DictConfig, factors_: list[Factor]) -> None:
+    """A factor keyed by a config value must list that value first (its default level)."""
+    for f in factors_:
+        if f.key is None or f.override != f"{f.key}={{level}}":  # (a level sets more)
+            continue
+        value = OmegaConf.select(config, f.key, default=None)
+        if value is not None and label(value) != label(f.levels[0]):
+            raise StudyError(
+                f"study.factors.{f.name}.levels: the first level must be the default "
+                f"{label(value)}, not {label(f.levels[0])}"
+            )
+
+
+def jobs(config: DictConfig) -> list[list[str]]:
+    """Every job's overrides: the replication first (its pretrainings are then in the store
+    when the factors' jobs that share them start), then the factors in their order."""
+    study = config.study
+    for key in ("maps", "seeds", "curricula", "factor_maps"):
+        if not study.get(key):
+            raise StudyError(f"study.{key}: give at least one")
+    missing = set(study.factor_maps) - set(study.maps)
+    if missing:
+        raise StudyError(f"study.factor_maps: {sorted(missing)} not in study.maps")
+    factors_ = factors(study)
+    check_defaults(config, factors_)
+    names = list(config.agent.variants)
+    out = [[f"env.generator.seed={m}", f"seed={s}", f"curriculum={c}"]
+           for m in study.maps for s in study.seeds for c in study.curricula]  # fmt: skip
+    for f in factors_:
+        if not f.rerun:
+            continue
+        unknown = set(f.variants or ()) - set(names)
+        if unknown:
+            raise StudyError(f"study.factors.{f.name}.variants: {sorted(unknown)} not in "
+                             f"agent.variants ({', '.join(names)})")  # fmt: skip
+        dropped = [f"~agent.variants.{n}" for n in names if f.variants and n not in f.variants]
+        for level in f.levels[1:]:
+            for m in study.factor_maps:
+                for c in f.curricula or study.curricula:
+                    out.append([f"env.generator.seed={m}", f"seed={study.seeds[0]}",
+                                f"curriculum={c}", f"study.factor={f.name}",
+                                f"study.level={label(level)}", *f.overrides(level),
+                                *dropped])  # fmt: skip
+    return out
+
+
+def write_plan(config: DictConfig, total: int) -> Path:
+    """``study_plan.json`` in the sweep's folder: what the progress line counts against."""
+    folder = Path(config.hydra.sweep.dir)
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / PLAN_FILE
+    path.write_text(json.dumps({"jobs": total, "started": time.time()}))
+    return path
+
+
+def read_plan(sweep_dir: Path) -> dict | None:
+    path = Path(sweep_dir) / PLAN_FILE
+    try:
+        return json.loads(path.read_text())
+    except (FileNotFoundError, ValueError):
+        return None
