@@ -7,8 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from ffrepro.claims import Verdict
 from ffrepro.job import Job
-from ffrepro.report import JobData
+from ffrepro.results import JobData
 from ffrepro.robustness import grid, verdicts
 from ffrepro.stages import pretrain as pretrain_stage
 from ffrepro.stages import runtime as runtime_stage
@@ -77,8 +78,8 @@ def test_a_study_whose_first_level_is_not_the_default_is_refused(make_cfg):
 # --- counting verdicts (synthetic) ---
 
 
-def verdict(level: str, value: float = float("nan")) -> verdicts.Verdict:
-    return verdicts.Verdict("claim", level, "evidence", level, value, value - 1, value + 1)
+def verdict(level: str, value: float = float("nan")) -> Verdict:
+    return Verdict("claim", level, "evidence", level, value, value - 1, value + 1)
 
 
 def test_verdicts_are_counted_per_claim_and_factor_level():
@@ -109,7 +110,7 @@ def job_data(curriculum, variants, folder="j"):
     summary = {"curriculum": curriculum, "seed": 0, "tests": 1,
                "variants": {n: {"from": folder} for n in variants}}  # fmt: skip
     unsafe = [{"variant": n, "from": folder} for n in variants]
-    return JobData(Path(folder), summary, None, {n: folder for n in variants}, {"fig8": folder},
+    return JobData(Path(folder), summary, None, {n: folder for n in variants}, {"none": folder},
                    unsafe)  # fmt: skip
 
 
@@ -119,7 +120,7 @@ def test_a_level_that_ran_some_variants_is_completed_with_the_defaults_others():
     level = [job_data("on", ["adaptive"], "level-on")]  # e.g. a factor with curricula: [on]
     on, off = verdicts.completed(level, default)
     assert off is default[1]  # the curriculum the level did not run: the default's job
-    assert on.folder == Path("level-on") and on.fig8 == {"fig8": "level-on"}
+    assert on.folder == Path("level-on") and on.pretraining == {"none": "level-on"}
     assert on.summary["variants"] == {"q": {"from": "default-on"}, "adaptive": {"from": "level-on"}}
     assert on.curves == {"q": "default-on", "adaptive": "level-on"}
     assert sorted((r["variant"], r["from"]) for r in on.unsafe_states) == [

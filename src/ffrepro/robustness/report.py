@@ -147,7 +147,8 @@ def _fmt(value, low, high) -> str:
 
 
 def write_summary(out: Path, rows, per_map, pooled, factors, table2, study, info) -> Path:
-    from ffrepro.report import CLAIMS, PAPER_TABLE2
+    from ffrepro.claims import CLAIMS
+    from ffrepro.paper import TABLE2 as PAPER_TABLE2
 
     titles = {}
     for verdicts in pooled.values():
@@ -204,7 +205,8 @@ def build(sweep_dir: Path, out: Path, config: DictConfig) -> tuple[list[Path], l
     """Every file of the study's report for the sweep in ``sweep_dir``, written into ``out``, and
     the rows of ``claims.csv``."""
     from ffrepro import tracking
-    from ffrepro.report import CLAIMS, load_jobs
+    from ffrepro.claims import CLAIMS
+    from ffrepro.results import load_jobs
     from ffrepro.tables import write_csv
 
     out.mkdir(parents=True, exist_ok=True)

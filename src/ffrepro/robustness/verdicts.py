@@ -11,52 +11,23 @@ from __future__ import annotations
 
 import copy
 import math
-from typing import NamedTuple
 
 from omegaconf import DictConfig
 
+from ffrepro import claims
 from ffrepro import metrics as m
+from ffrepro.claims import Verdict
 from ffrepro.robustness.grid import Factor, label
 
 DEFAULTS = "defaults"  # the replication's factor name in the report
-LEVELS = ("agrees", "partly", "disagrees", "not measurable")
-
-
-class Verdict(NamedTuple):
-    """A claim's verdict on one group of jobs (``level`` one of :data:`LEVELS`), and its key
-    number with a 95% interval (NaN when it has none)."""
-
-    claim: str
-    verdict: str
-    evidence: str
-    level: str
-    value: float
-    low: float
-    high: float
-
-
-def _level_of(verdict: str) -> str:
-    """Today's verdict texts (``ffrepro.report``) on the four levels."""
-    if verdict.startswith("not measurable"):
-        return "not measurable"
-    if verdict.startswith(("partly", "agrees in direction")):
-        return "partly"
-    return "agrees" if verdict.startswith("agrees") else "disagrees"
 
 
 def judge(jobs: list, metrics_cfg) -> dict[str, Verdict]:
-    """Each claim's verdict on ``jobs`` by the single sweep's rules (a claim the jobs cannot
-    decide is left out)."""
-    from ffrepro import report
-    from ffrepro.tables import table2_from_summaries
+    """Each claim's verdict on ``jobs`` by the single sweep's rules (:func:`ffrepro.claims.judge`
+    on their tables; a claim the jobs cannot decide is left out)."""
+    from ffrepro.tables import sweep_tables
 
-    boot = m.bootstrap_settings(metrics_cfg)
-    rows = table2_from_summaries([j.summary for j in jobs], metrics_cfg)
-    conv = report.convergence_rows(jobs, boot)
-    nan = math.nan
-    return {key: Verdict(claim, verdict, evidence, _level_of(verdict), nan, nan, nan)
-            for key, (claim, verdict, evidence) in
-            report.judge_claims(jobs, rows, conv, boot).items()}  # fmt: skip
+    return claims.judge(sweep_tables(jobs, metrics_cfg))
 
 
 # --- which job is which ---
@@ -76,7 +47,7 @@ def labels_of(job) -> tuple[str | None, str | None]:
 def completed(level_jobs: list, default_jobs: list) -> list:
     """The level's jobs, each with the variants it did not run taken from the default's job of
     its curriculum, and the default's job for a curriculum the level did not run."""
-    from ffrepro.report import JobData
+    from ffrepro.results import JobData
 
     out = []
     for default in default_jobs:
@@ -96,7 +67,7 @@ def completed(level_jobs: list, default_jobs: list) -> list:
             unsafe = [r for r in default.unsafe_states if r["variant"] not in ran]
             unsafe += level.unsafe_states
         curves = {n: c for n, c in default.curves.items() if n not in ran} | level.curves
-        out.append(JobData(level.folder, summary, level.cfg, curves, level.fig8, unsafe))
+        out.append(JobData(level.folder, summary, level.cfg, curves, level.pretraining, unsafe))
     return out
 
 
@@ -104,7 +75,7 @@ def with_window(jobs: list, window: int) -> list:
     """The jobs with every test's convergence computed again with ``window`` goal episodes in a
     row, from the runtime results in the store (``metrics.convergence_window``: no rerun)."""
     from ffrepro.job import Job
-    from ffrepro.report import JobData
+    from ffrepro.results import JobData
     from ffrepro.stages import runtime as runtime_stage
 
     out = []
@@ -127,7 +98,8 @@ def with_window(jobs: list, window: int) -> list:
             if name in summary["variants"]:
                 first = m.convergence(result.episodes.outcome[v], periods, window)
                 summary["variants"][name]["per_test"]["convergence"] = first.tolist()
-        out.append(JobData(job.folder, summary, job.cfg, job.curves, job.fig8, job.unsafe_states))
+        out.append(JobData(job.folder, summary, job.cfg, job.curves, job.pretraining,
+                           job.unsafe_states))  # fmt: skip
     return out
 
 
