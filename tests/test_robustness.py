@@ -63,8 +63,10 @@ def test_the_study_runs_the_replication_then_each_factor_level_once(make_cfg):
                                       "~agent.variants.q" in j and
                                       "~agent.variants.adaptive" not in j
                                       for j in shielded)  # fmt: skip
-    assert "schedule.periods=[[0,300],[1,300],[0,300],[2,300],[0,300],[3,1000],[0,300]]" in \
-        of("slip3_episodes")[0]
+    assert (
+        "schedule.periods=[[0,300],[1,300],[0,300],[2,300],[0,300],[3,1000],[0,300]]"
+        in of("slip3_episodes")[0]
+    )
     assert not of("convergence_window")  # from the stored results
 
 

@@ -249,7 +249,6 @@ def build(sweep_dir: Path, out: Path, config: DictConfig) -> tuple[list[Path], l
     files.append(write_summary(out, rows, per_map, pooled, factors, table2, study, info))
     files.append(write_readme(out, info))
     path = out / "run.json"
-    path.write_text(json.dumps(info, indent=1, default=lambda x: None if x != x else x))
+    path.write_text(json.dumps(info, indent=1) + "\n")
     files.append(path)
     return files, rows
-
