@@ -10,7 +10,7 @@ import pytest
 from ffrepro.claims import Verdict
 from ffrepro.job import Job
 from ffrepro.results import JobData
-from ffrepro.robustness import grid, verdicts
+from ffrepro.robustness import callback, grid, verdicts
 from ffrepro.stages import pretrain as pretrain_stage
 from ffrepro.stages import runtime as runtime_stage
 from test_pipeline import ffrepro  # the CLI in a subprocess
@@ -171,3 +171,22 @@ def test_the_smoke_study_end_to_end_then_again_from_the_store(tmp_path):
     run = json.loads((report / "run.json").read_text())
     assert run["jobs_runtime_from_store"] == 10
     assert (report / "claims.csv").read_text() == first
+
+
+def test_the_progress_line_counts_jobs_and_extrapolates_the_time_left():
+    # 12 jobs in 185 s: 74 left at 185 / 12 s each, 1140.8 s
+    assert callback.progress_line(12, 86, 185.0) == (
+        "study: 12 of 86 jobs done in 3 min 05 s, about 19 min 01 s left"
+    )
+    assert callback.progress_line(86, 86, 59.6) == "study: 86 of 86 jobs done in 1 min 00 s"
+
+
+@pytest.mark.slow
+def test_a_sweep_on_the_command_line_of_a_study_is_refused(tmp_path):
+    out = ffrepro("-m", "experiment=robustness_smoke", "seed=0,1", cwd=tmp_path, check=False)
+    assert out.returncode == 2
+    assert out.stderr.strip().splitlines()[-1] == (
+        "ffrepro: seed=0,1: the study's grid is its config's study section (study.maps, "
+        "study.seeds, study.factors); give single values on the command line"
+    )
+    assert not (tmp_path / "mlflow").exists()  # before the parent run: no run left RUNNING

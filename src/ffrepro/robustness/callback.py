@@ -6,6 +6,7 @@ it), with a progress line after each job and the study's report in place of the 
 
 from __future__ import annotations
 
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -31,6 +32,19 @@ def progress_line(done: int, total: int, elapsed: float) -> str:
 
 
 class StudyCallback(SweepCallback):
+    def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
+        """A grid that cannot be laid out stops in one line, before the parent run opens."""
+        from hydra.core.override_parser.overrides_parser import OverridesParser
+
+        try:
+            grid.fixed_overrides(OverridesParser.create().parse_overrides(
+                list(config.hydra.overrides.task)))  # fmt: skip
+            grid.jobs(config)
+        except grid.StudyError as err:
+            print(f"ffrepro: {err}", file=sys.stderr)
+            sys.exit(2)
+        super().on_multirun_start(config, **kwargs)
+
     def on_job_end(self, config: DictConfig, job_return: JobReturn, **kwargs: Any) -> None:
         super().on_job_end(config, job_return, **kwargs)
         sweep_dir = Path(config.hydra.sweep.dir)

@@ -87,6 +87,20 @@ def check_defaults(config: DictConfig, factors_: list[Factor]) -> None:
             )
 
 
+def fixed_overrides(overrides) -> list[str]:
+    """Parsed command-line overrides as ``key=value``; a sweep among them (``a=1,2``) is refused:
+    the grid is the study section."""
+    fixed = []
+    for override in overrides:
+        if override.is_sweep_override():
+            raise StudyError(
+                f"{override.input_line}: the study's grid is its config's study section "
+                "(study.maps, study.seeds, study.factors); give single values on the command line"
+            )
+        fixed.append(f"{override.get_key_element()}={override.get_value_element_as_str()}")
+    return fixed
+
+
 def jobs(config: DictConfig) -> list[list[str]]:
     """Every job's overrides: the replication first (its pretrainings are then in the store
     when the factors' jobs that share them start), then the factors in their order."""

@@ -18,16 +18,8 @@ class StudySweeper(BasicSweeper):
     def split_arguments(self, overrides, max_batch_size):  # (an instance method here)
         from ffrepro.robustness import grid
 
-        fixed = []
-        for override in overrides:
-            if override.is_sweep_override():
-                raise HydraException(
-                    f"{override.input_line}: the study's grid is its config's study section "
-                    "(study.maps, study.seeds, study.factors); give single values on the "
-                    "command line"
-                )
-            fixed.append(f"{override.get_key_element()}={override.get_value_element_as_str()}")
         try:
+            fixed = grid.fixed_overrides(overrides)
             planned = [fixed + job for job in grid.jobs(self.config)]
         except grid.StudyError as err:
             raise HydraException(str(err)) from None
