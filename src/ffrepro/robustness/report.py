@@ -165,6 +165,28 @@ def write_summary(out: Path, rows, per_map, pooled, factors, table2, study, info
     for claim in CLAIMS:
         if claim in titles:
             lines.append(f"- {claim_sentence(claim, titles[claim], rows, per_map, factors)}")
+    lines += ["", "## Which choices match the paper", "",
+              "Per claim, the settings under which it agrees on most of the maps judged (the "
+              "paper's verdict) and those under which it disagrees on most: the replication "
+              "(`defaults`) and each factor's other levels.", "",
+              "| claim | agrees on most maps | disagrees on most maps |",
+              "|---|---|---|"]  # fmt: skip
+    settings = settings_of(factors)
+    firsts = {(f.name, grid.label(f.levels[0])) for f in factors}
+    for claim in CLAIMS:
+        if claim not in titles:
+            continue
+        side = {"agrees": [], "disagrees": []}
+        for r in (
+            r for r in rows if r["claim"] == claim and (r["factor"], r["level"]) not in firsts
+        ):  # (a factor's default level: the replication's jobs on fewer maps)
+            for level, key in (("agrees", "n_agree"), ("disagrees", "n_disagree")):
+                if 2 * r[key] > r["n_maps"]:
+                    name = "defaults" if r["factor"] == DEFAULTS else \
+                        "=".join(settings[(r["factor"], r["level"])])  # fmt: skip
+                    side[level].append(f"`{name}` ({r[key]}/{r['n_maps']})")
+        lines.append(f"| {claim} | {', '.join(side['agrees']) or '—'} | "
+                     f"{', '.join(side['disagrees']) or '—'} |")  # fmt: skip
     lines += ["", "## Table 2 pooled over maps", "",
               f"Unsafe states, % of performed steps: the mean over the {len(study.maps)} maps of "
               "each map's mean over its tests, with 95% two-level bootstrap intervals (maps, then "
