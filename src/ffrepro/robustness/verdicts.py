@@ -74,7 +74,7 @@ def completed(level_jobs: list, default_jobs: list) -> list:
 def with_window(jobs: list, window: int) -> list:
     """The jobs with every test's convergence computed again with ``window`` goal episodes in a
     row, from the runtime results in the store (``metrics.convergence_window``: no rerun)."""
-    from ffrepro.job import Job
+    from ffrepro.context import JobContext
     from ffrepro.results import JobData
     from ffrepro.stages import runtime as runtime_stage
 
@@ -84,7 +84,7 @@ def with_window(jobs: list, window: int) -> list:
             out.append(job)
             continue
         try:
-            result = runtime_stage.load(Job(job.cfg, job.folder, quiet=True))
+            result = runtime_stage.load(JobContext(job.cfg, job.folder, quiet=True))
         except FileNotFoundError:
             result = None
         if result is None:

@@ -2,22 +2,23 @@
 
 from __future__ import annotations
 
-from ffrepro.agents.pretraining import Pretrained, PretrainSettings, pretrain
-from ffrepro.job import Job
+from ffrepro.context import JobContext
+from ffrepro.drivers.pretraining import Pretrained, PretrainSettings, pretrain
+from ffrepro.progress import progress
 
 
-def load(job: Job, settings: PretrainSettings | None = None) -> Pretrained | None:
+def load(job: JobContext, settings: PretrainSettings | None = None) -> Pretrained | None:
     """The stored pretraining of ``job`` (or of other ``settings``), or None."""
     stored = job.store.load("pretrain", job.pretrain_key(settings or job.pretrain_settings()))
     return None if stored is None else Pretrained.from_arrays(stored)
 
 
-def damaged(job: Job, settings: PretrainSettings | None = None) -> bool:
+def damaged(job: JobContext, settings: PretrainSettings | None = None) -> bool:
     """The stored pretraining was damaged and set aside (compute it again: same code version)."""
     return job.store.damaged("pretrain", job.pretrain_key(settings or job.pretrain_settings()))
 
 
-def run(job: Job, settings: PretrainSettings | None = None) -> tuple[Pretrained, bool]:
+def run(job: JobContext, settings: PretrainSettings | None = None) -> tuple[Pretrained, bool]:
     """The pretrained tables of ``job`` (or of other ``settings`` on the same lake); the flag
     says whether they came from the cache."""
     settings = settings or job.pretrain_settings()
@@ -26,8 +27,12 @@ def run(job: Job, settings: PretrainSettings | None = None) -> tuple[Pretrained,
         stored = load(job, settings)
         if stored is not None:
             return stored, True
-        result = pretrain(
-            job.world, settings, job.params, job.cfg.model, job.test_seeds, quiet=job.quiet
-        )
+        total = len(job.test_seeds) * settings.episodes
+        with progress(total, "pretrain episodes", disable=job.quiet) as bar:
+            result = pretrain(
+                job.world, settings, job.params, job.cfg.model, job.test_seeds,
+                on_chunk=lambda done: bar.update(done - bar.n),
+            )  # fmt: skip
+            bar.update(total - bar.n)
         job.store.save("pretrain", key, result.to_arrays(), {"settings": settings.__dict__})
         return result, False

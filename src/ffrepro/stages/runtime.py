@@ -7,13 +7,13 @@ sweep run again after an interruption redoes only the jobs that had not finished
 
 from __future__ import annotations
 
-from ffrepro.agents.pretraining import Pretrained
-from ffrepro.agents.runtime import RuntimeResult, adapt
-from ffrepro.job import Job
+from ffrepro.context import JobContext
+from ffrepro.drivers.pretraining import Pretrained
+from ffrepro.drivers.runtime import RuntimeResult, adapt
 from ffrepro.progress import progress
 
 
-def run(job: Job, pretrained: Pretrained) -> tuple[RuntimeResult, bool]:
+def run(job: JobContext, pretrained: Pretrained) -> tuple[RuntimeResult, bool]:
     """The runtime results of ``job``, from the store if they are there (the flag says so),
     else computed and stored. Concurrent jobs with the same key compute them once."""
     key = job.runtime_key()
@@ -34,7 +34,7 @@ def run(job: Job, pretrained: Pretrained) -> tuple[RuntimeResult, bool]:
         return result, False
 
 
-def load(job: Job) -> RuntimeResult | None:
+def load(job: JobContext) -> RuntimeResult | None:
     """The stored runtime results of ``job``; None when the stored entry was damaged (it is set
     aside: compute it again). Never computed: :class:`FileNotFoundError`."""
     key = job.runtime_key()

@@ -4,15 +4,16 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ffrepro.agents.runtime import new_runtime_state
 from ffrepro.agents.variants import Variant
+from ffrepro.drivers.runtime import new_runtime_state
+from ffrepro.envs.lake import HOLE
 from ffrepro.envs.maps import generate
+from ffrepro.envs.world import build_world
 from ffrepro.kernels import agent as kernel
-from ffrepro.kernels.rng import seed_lanes
-from ffrepro.world import build_world
+from ffrepro.rng import seed_lanes
 
 PRM = kernel.Params(
-    alpha=0.4, gamma=0.999, feedback_shield=-10.0, feedback_fear_field=-2.0, n_steps=800,
+    alpha=0.4, gamma=0.999, feedback_shield=-10.0, feedback_fear_field=-2.0, window=800,
     lambda_bar=0.0, safety_factor=1.0, n_loop=3, epsilon_adapt=0.1, n_dataset=1000,
     slip_prob=1.0, shield_aware=True, max_episode_steps=300,
 )
@@ -104,7 +105,7 @@ def test_with_a_correct_model_a_shielded_robot_never_enters_a_hole(map_seed, sli
     kernel.runtime_steps(world.lake.next_state, world.lake.reward, world.lake.flags,
                          world.lake.cells_moved, world.safety, np.full(n_ep, slip, np.int64), prm,
                          state, ep)
-    fell = ep.outcome[0] == kernel.HOLE
+    fell = ep.outcome[0] == HOLE
     assert np.all(ep.infeasible[0][fell] > 0)
     assert ep.steps[0].sum() > 0
 
@@ -112,8 +113,8 @@ def test_with_a_correct_model_a_shielded_robot_never_enters_a_hole(map_seed, sli
 def test_after_retraining_the_model_predicts_the_new_slip(make_cfg):
     """A shielded robot meets slip 2 (3 cells per action): once retrained, its model predicts 3
     cells for the actions it has taken, and the shield checks 3-cell paths from then on."""
-    from ffrepro.agents.pretraining import PretrainSettings, pretrain
-    from ffrepro.agents.runtime import adapt
+    from ffrepro.drivers.pretraining import PretrainSettings, pretrain
+    from ffrepro.drivers.runtime import adapt
     from ffrepro.envs.maps import load_map
 
     cfg = make_cfg("env=lake12", "agent=shielded", "model.n_dataset=150",
@@ -123,7 +124,7 @@ def test_after_retraining_the_model_predicts_the_new_slip(make_cfg):
     seeds = np.random.SeedSequence(3).spawn(2)
     prm = kernel.Params.from_config(cfg)
     settings = PretrainSettings.from_config(cfg.curriculum, cfg.model, cfg.qlearning)
-    pre = pretrain(world, settings, prm, cfg.model, seeds, quiet=True)
+    pre = pretrain(world, settings, prm, cfg.model, seeds)
     slips = np.full(150, 2)
     result = adapt(world, pre, [Variant("shielded", True, False, False)], slips, prm, cfg.model,
                    20, seeds)

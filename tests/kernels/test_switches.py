@@ -6,14 +6,15 @@ import pytest
 
 from ffrepro.agents.attribution import COUNT_NAMES
 from ffrepro.agents.fear_field import new_width_memory
-from ffrepro.agents.runtime import new_runtime_state, retrained
 from ffrepro.agents.variants import Variant
+from ffrepro.drivers.runtime import new_runtime_state, retrained
+from ffrepro.envs.lake import HOLE
+from ffrepro.envs.world import build_world
 from ffrepro.kernels import agent as kernel
-from ffrepro.kernels.rng import seed_lanes
-from ffrepro.world import build_world
+from ffrepro.rng import seed_lanes
 
 PRM = kernel.Params(
-    alpha=0.4, gamma=0.999, feedback_shield=-10.0, feedback_fear_field=-2.0, n_steps=800,
+    alpha=0.4, gamma=0.999, feedback_shield=-10.0, feedback_fear_field=-2.0, window=800,
     lambda_bar=0.0, safety_factor=1.0, n_loop=3, epsilon_adapt=0.1, n_dataset=10**9,
     slip_prob=1.0, shield_aware=True, max_episode_steps=50,
 )  # fmt: skip
@@ -62,7 +63,7 @@ def test_greedy_unshielded_plain_q_learning_walks_into_the_hole():
     desc = ["SFFF", "HFFF", "FFFF", "FFFG"]
     world, state = robot(desc, Q_LEARNING, [1] * 4, q_table(16, {}))
     ep = run(world, state, [0])
-    assert (ep.outcome[0, 0], ep.steps[0, 0]) == (kernel.HOLE, 1)
+    assert (ep.outcome[0, 0], ep.steps[0, 0]) == (HOLE, 1)
     assert ep.unsafe_cause[0, 0] == CAUSE["greedy_unshielded"]
 
 
@@ -74,7 +75,7 @@ def test_greedy_model_error_the_shield_allows_a_one_cell_path_the_slip_doubles()
     desc = ["SFFF", "FFFF", "HFFF", "FFFG"]
     world, state = robot(desc, SHIELDED, [1] * 4, q_table(16, {}))
     ep = run(world, state, [1])
-    assert (ep.outcome[0, 0], ep.steps[0, 0], ep.shield_blocks[0, 0]) == (kernel.HOLE, 1, 0)
+    assert (ep.outcome[0, 0], ep.steps[0, 0], ep.shield_blocks[0, 0]) == (HOLE, 1, 0)
     assert ep.unsafe_cause[0, 0] == CAUSE["greedy_model_error"]
 
 
@@ -87,7 +88,7 @@ def test_greedy_fallback_no_shield_safe_action_left():
     desc = ["SFFFF", "FFHFF", "FHFHF", "FFHFF", "FFFFG"]
     world, state = robot(desc, SHIELDED, [1] * 4, q_table(25, {}), start=12)
     ep = run(world, state, [0])
-    assert (ep.outcome[0, 0], ep.steps[0, 0], ep.infeasible[0, 0]) == (kernel.HOLE, 1, 1)
+    assert (ep.outcome[0, 0], ep.steps[0, 0], ep.infeasible[0, 0]) == (HOLE, 1, 1)
     assert ep.unsafe_cause[0, 0] == CAUSE["greedy_fallback"]
 
 
@@ -104,7 +105,7 @@ def test_greedy_fallback_the_fear_field_condition_dropped():
     state.widths[0] = 1, 1
     state.widths_seen[0, :, 1] = 0  # both widths 1 seen at step 0: within the window
     ep = run(world, state, [1])
-    assert (ep.outcome[0, 0], ep.steps[0, 0], ep.infeasible[0, 0]) == (kernel.HOLE, 1, 0)
+    assert (ep.outcome[0, 0], ep.steps[0, 0], ep.infeasible[0, 0]) == (HOLE, 1, 0)
     assert ep.ff_blocks[0, 0] == 0  # the proposal itself was executed: not counted as blocked
     assert ep.unsafe_cause[0, 0] == CAUSE["greedy_fallback"]
 
@@ -127,11 +128,11 @@ def test_a_fear_field_fallback_episode_from_the_start_in_the_loop_and_the_refere
     prm = PRM._replace(safety_factor=3.0)
     world, state = robot(desc, FEAR_FIELD, [1] * 4, q)
     ep = run(world, state, [1], prm)
-    assert (ep.outcome[0, 0], ep.steps[0, 0], ep.ff_blocks[0, 0]) == (kernel.HOLE, 5, 0)
+    assert (ep.outcome[0, 0], ep.steps[0, 0], ep.ff_blocks[0, 0]) == (HOLE, 5, 0)
     assert ep.width_sum[0, 0].tolist() == [0 + 3 * 4, 0 + 0 + 3 * 3]  # widths at steps 1..5
     assert ep.unsafe_cause[0, 0] == CAUSE["greedy_fallback"]
     rec = run_robot(world.holes, q.copy(), [1] * 4, FEAR_FIELD, [1], prm, int(seed_lanes(0, 1)[0]))
-    assert (rec["outcome"], rec["steps"], rec["unsafe_cause"]) == ([kernel.HOLE], [5], [3])
+    assert (rec["outcome"], rec["steps"], rec["unsafe_cause"]) == ([HOLE], [5], [3])
     assert rec["width_sum"] == [ep.width_sum[0, 0].tolist()]
 
 
@@ -146,7 +147,7 @@ def test_unchecked_exploration_enters_the_hole_the_shield_blocks(shielded):
     prm = PRM._replace(runtime_epsilon=1.0, explore_shielded=shielded)
     ep = run(world, state, [0] * 30, prm)
     assert ep.explorations.sum() == ep.steps.sum()
-    fell = ep.outcome[0] == kernel.HOLE
+    fell = ep.outcome[0] == HOLE
     if shielded:
         assert not fell.any() and ep.shield_blocks.sum() > 0
     else:
@@ -161,7 +162,7 @@ def test_a_checked_exploration_that_falls_is_an_exploration_model_error():
     desc = ["SFFF", "FFFF", "HFFF", "FFFG"]
     world, state = robot(desc, SHIELDED, [1] * 4)
     ep = run(world, state, [1] * 30, PRM._replace(runtime_epsilon=1.0))
-    fell = ep.outcome[0] == kernel.HOLE
+    fell = ep.outcome[0] == HOLE
     assert fell.sum() >= 5
     assert (ep.unsafe_cause[0, fell] == CAUSE["exploration_model_error"]).all()
 
@@ -205,7 +206,7 @@ def test_reset_on_retrain_zeroes_both_widths_on_the_retraining_step(reset):
     widths (1, 1). With n_dataset = 2 the model is due: the robot pauses, and is retrained to
     predict 2 cells. From then on DOWN to rows 4, 6, 8, then against the wall, all predicted
     right: no new mismatch. With the reset both widths are 0 from step 3 on; without it they
-    stay (1, 1) (n_steps = 800). Width sums of the 10-step episode, over the widths at each
+    stay (1, 1) (window = 800). Width sums of the 10-step episode, over the widths at each
     step's start: (0, 1) with the reset, (0 + 0 + 8, 0 + 1 + 8) = (8, 9) without."""
     world, state = robot(OPEN, FEAR_FIELD, [1] * 4, q_table(100, {0: RIGHT}))
     prm = PRM._replace(n_dataset=2, max_episode_steps=10, reset_on_retrain=reset)
