@@ -55,18 +55,18 @@ class StudyCallback(SweepCallback):
         print(progress_line(done, plan["jobs"], time.time() - plan["started"]), flush=True)
 
     def build_report(self, config: DictConfig, sweep_dir: Path, run_id: str) -> Path:
-        """The study's report (:mod:`ffrepro.robustness.report`), attached to the parent run with
-        each claim's count at the defaults as its tags ``claim/<id>``."""
-        from mlflow.tracking import MlflowClient
-
+        """The study's report (:mod:`ffrepro.robustness.report`), attached to the parent run,
+        with each claim's count at the defaults as its tag ``claim/<id>`` and description."""
+        from ffrepro import tracking
         from ffrepro.robustness import report
 
         out = report_dir(config, sweep_dir)
         files, rows = report.build(sweep_dir, out, config)
-        client = MlflowClient()
-        for path in files:
-            client.log_artifact(run_id, str(path), "report")
-        for r in (r for r in rows if r["factor"] == report.DEFAULTS):
-            client.set_tag(run_id, f"claim/{r['claim']}",
-                           f"agrees on {r['n_agree']} of {r['n_maps']} maps")  # fmt: skip
+        tracking.log(run_id, tracking.Logged(artifacts=[(path, "report") for path in files]))
+        counts = {r["claim"]: f"agrees on {r['n_agree']} of {r['n_maps']} maps"
+                  for r in rows if r["factor"] == report.DEFAULTS}  # fmt: skip
+        note = "Robustness study, at the defaults:\n\n" + "\n".join(
+            f"- {claim}: {count}" for claim, count in counts.items()
+        )
+        tracking.log_sweep(run_id, [], counts, note)
         return out
