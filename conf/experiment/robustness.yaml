@@ -9,7 +9,7 @@ defaults:
   - override /env: generated
   - override /agent: all
   - override /hydra/sweeper: study
-  - override /hydra/launcher: parallel   # joblib, 2 jobs at a time
+  - override /hydra/launcher: parallel   # 2 jobs at a time (the default)
 report:
   name: robustness
   fig8_forms: [none]            # H1 reads the no-dense-reward pretraining; eq15 only draws Fig. 8
