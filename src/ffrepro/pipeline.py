@@ -72,8 +72,9 @@ def pretrain_step(job: JobContext, carried: Carried) -> tuple[dict, Logged]:
     return {"pretrain": summary}, Logged(metrics=metrics, artifacts=[(stored, "pretrain")])
 
 
-def _runtime_logged(job: JobContext, result: RuntimeResult) -> tuple[dict, Logged]:
+def _runtime_logged(job: JobContext, result: RuntimeResult, cached: bool) -> tuple[dict, Logged]:
     summary = {
+        "cached": cached,  # from the store: the seconds below are then those of the stored run
         "retraining_rounds": result.retraining_rounds,
         "loop_seconds": result.loop_seconds,
         "retraining_seconds": result.retraining_seconds,
@@ -84,13 +85,13 @@ def _runtime_logged(job: JobContext, result: RuntimeResult) -> tuple[dict, Logge
 
 
 def runtime_step(job: JobContext, carried: Carried) -> tuple[dict, Logged]:
-    carried.result = runtime_stage.run(job, carried.pretrained)
-    return _runtime_logged(job, carried.result)
+    carried.result, cached = runtime_stage.run(job, carried.pretrained)
+    return _runtime_logged(job, carried.result, cached)
 
 
 def stored_runtime_step(job: JobContext, carried: Carried) -> tuple[dict, Logged]:
     """The runtime results a metrics or figures stage run alone reads (loaded by run_job)."""
-    return _runtime_logged(job, carried.result)
+    return _runtime_logged(job, carried.result, True)
 
 
 def metrics_step(job: JobContext, carried: Carried) -> tuple[dict, Logged]:
@@ -197,6 +198,8 @@ def print_summary(summary: dict, out_dir: Path) -> None:
             f"  pretraining: greedy success {p['greedy_success']:.0%}"
             f"{' (from cache)' if p['cached'] else ''}"
         )
+    if summary.get("runtime", {}).get("cached"):
+        lines.append("  runtime: from the store (computed by an earlier job with this config)")
     if "variants" in summary:
         lines.append(
             f"  {'variant':<12} {'unsafe % per step [95% CI]':<32} {'Eq. 14 %':<10} "
