@@ -41,7 +41,7 @@ class Carried:
 
     pretrained: Pretrained | None = None
     result: RuntimeResult | None = None
-    metrics: dict | None = None
+    metrics: metrics_stage.JobMetrics | None = None
 
 
 #: A step: ``(job, carried) -> (its entries of summary.json, what to log)``.
@@ -98,9 +98,9 @@ def metrics_step(job: JobContext, carried: Carried) -> tuple[dict, Logged]:
     carried.metrics = metrics_stage.run(job, carried.result)
     logged = metrics_stage.to_log(job, carried.metrics)
     unsafe_csv = job.out_dir / "unsafe_states.csv"  # (tables sit above the stages)
-    write_csv(carried.metrics["unsafe_states"], unsafe_csv, metrics_stage.UNSAFE_FIELDS)
+    write_csv(carried.metrics.unsafe_states, unsafe_csv, metrics_stage.UNSAFE_FIELDS)
     logged.artifacts.append((unsafe_csv, None))
-    return {"variants": carried.metrics["variants"]}, logged
+    return {"variants": carried.metrics.variants}, logged
 
 
 def figures_step(job: JobContext, carried: Carried) -> tuple[dict, Logged]:

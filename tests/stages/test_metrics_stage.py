@@ -23,7 +23,7 @@ def test_convergence_window_from_the_command_line_changes_the_metrics(job_of):
     for window in (3, 10):
         job = job_of("schedule.periods=[[0,5],[3,7]]", f"metrics.convergence_window={window}",
                      "metrics.bootstrap_resamples=10")
-        summary = metrics_stage.run(job, result)["variants"]["shielded"]
+        summary = metrics_stage.run(job, result).variants["shielded"]
         converged[window] = summary["per_test"]["convergence"]
     assert converged == {3: [[2, 0]], 10: [[-1, -1]]}
 
@@ -42,16 +42,16 @@ def test_the_metrics_count_unsafe_states_by_source_and_guard(job_of):
                            np.zeros(1), 0.0)  # fmt: skip
     job = job_of("schedule.periods=[[0,5],[3,7]]", "metrics.bootstrap_resamples=10")
     out = metrics_stage.run(job, result)
-    summary = out["variants"]["adaptive"]
+    summary = out.variants["adaptive"]
     counts = {k: v for k, v in summary.items() if k.startswith("unsafe_") and "_p" not in k}
     assert counts == {
         "unsafe_total": 3, "unsafe_greedy_unshielded": 0, "unsafe_greedy_model_error": 1,
         "unsafe_greedy_fallback": 0, "unsafe_exploration_unshielded": 1,
         "unsafe_exploration_model_error": 0, "unsafe_exploration_fallback": 1,
     }  # fmt: skip
-    assert [tuple(r.values()) for r in out["unsafe_states"]] == [
+    assert [tuple(r.values()) for r in out.unsafe_states] == [
         ("adaptive", 0, 6, 1, 3, 7, "greedy", "model_error"),
         ("adaptive", 1, 0, 0, 0, 3, "exploration", "unshielded"),
         ("adaptive", 1, 11, 1, 3, 27, "exploration", "fallback"),
     ]
-    assert tuple(out["unsafe_states"][0]) == metrics_stage.UNSAFE_FIELDS
+    assert tuple(out.unsafe_states[0]) == metrics_stage.UNSAFE_FIELDS

@@ -75,7 +75,7 @@ def fig9_trace(job: JobContext, pretrained: Pretrained, episodes_per_period: int
 
 
 def run(
-    job: JobContext, pretrained: Pretrained, metrics: dict
+    job: JobContext, pretrained: Pretrained, metrics: metrics_stage.JobMetrics
 ) -> tuple[list[Path], dict[str, float]]:
     """The job's figures, and the seconds spent in Fig. 8's extra pretrainings (those not from
     the cache: loop, model fit, store) and in Fig. 9's trace run."""
@@ -99,7 +99,7 @@ def run(
         seconds["fig9_trace_seconds"] = time.perf_counter() - start
     write_npz(job.out_dir / "curves.npz", {
         f"{name}|{metric}": np.asarray(values)
-        for name, curves in metrics["curves"].items() for metric, values in curves.items()
+        for name, curves in metrics.curves.items() for metric, values in curves.items()
     })  # fmt: skip
     if not job.cfg.report.job_figures:
         return [], seconds
@@ -111,7 +111,7 @@ def run(
     curriculum = "with CL" if on else "without CL"
     rewards = plots.reward_curves(
         [(variant_label(name), [(curriculum, curves, "-")])
-         for name, curves in metrics["curves"].items()],
+         for name, curves in metrics.curves.items()],
         job.schedule.periods, job.out_dir / "reward.png",
         f"Runtime adaptation, {curriculum} pretraining (Fig. 10)",
     )  # fmt: skip

@@ -4,6 +4,7 @@ unsafe state comes from."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -20,20 +21,27 @@ UNSAFE_FIELDS = (
 )  # fmt: skip
 
 
-def run(job: JobContext, result: RuntimeResult) -> dict:
-    """``{"variants": {name: summary}, "curves": {name: {metric: per-episode array}},
-    "unsafe_states": [row, ...]}``.
+class JobMetrics(NamedTuple):
+    """A job's metrics, per variant name.
 
     Summaries hold means with bootstrap intervals, counts (``unsafe_<source>_<guard>`` among
-    them) and the per-test values (for the sweep's tables); curves are the per-episode series
-    logged to MLflow; ``unsafe_states`` has one row (:data:`UNSAFE_FIELDS`) per unsafe state.
-    """
+    them) and the per-test values (for the sweep's tables: ``summary.json``); curves are the
+    per-episode series (``curves.npz``, and MLflow in bins); ``unsafe_states`` has one row
+    (:data:`UNSAFE_FIELDS`) per unsafe state (``unsafe_states.csv``)."""
+
+    variants: dict[str, dict]  # variant -> summary
+    curves: dict[str, dict[str, np.ndarray]]  # variant -> metric -> per-episode values
+    unsafe_states: list[dict]
+
+
+def run(job: JobContext, result: RuntimeResult) -> JobMetrics:
+    """Every variant's summary, curves and unsafe states (:class:`JobMetrics`)."""
     boot = m.bootstrap_settings(job.cfg.metrics)
     episode_steps = job.cfg.env.max_episode_steps  # N_steps of Eq. 13 and 14
     ep = result.episodes
     periods = job.schedule.periods
     slips, period_of = job.schedule.slips(), job.schedule.period_of_episode()
-    out: dict = {"variants": {}, "curves": {}, "unsafe_states": []}
+    out = JobMetrics({}, {}, [])
     for v, name in enumerate(result.variants):
         outcome, steps, reward = ep.outcome[v], ep.steps[v], ep.reward[v]
         per_step = m.unsafe_pct_per_step(outcome, steps)
@@ -60,7 +68,7 @@ def run(job: JobContext, result: RuntimeResult) -> dict:
         counts = np.bincount(unsafe["cause"], minlength=len(COUNT_NAMES) + 1)[1:]
         summary |= {key: int(n) for key, n in zip(COUNT_NAMES, counts, strict=True)}
         for i, e in enumerate(unsafe["episode"]):
-            out["unsafe_states"].append({
+            out.unsafe_states.append({
                 "variant": name, "test": int(unsafe["test"][i]), "episode": int(e),
                 "period": int(period_of[e]), "slip": int(slips[e]),
                 "steps_since_change": int(unsafe["steps_since_change"][i]),
@@ -78,10 +86,10 @@ def run(job: JobContext, result: RuntimeResult) -> dict:
             "unsafe_pct_steps": per_step.tolist(), "unsafe_pct_eq14": eq14.tolist(),
             "convergence": first.tolist(),
         }  # fmt: skip
-        out["variants"][name] = summary
+        out.variants[name] = summary
         mean, low, high = m.curve(reward, **m.bootstrap_settings(job.cfg.metrics, 1000))
         widths = ep.width_sum[v] / np.maximum(steps, 1)[..., None]
-        out["curves"][name] = {
+        out.curves[name] = {
             "reward_mean": mean, "reward_low": low, "reward_high": high,
             "reward_eq13": m.average_reward_eq13(reward, episode_steps),
             "unsafe_count": (outcome == HOLE).sum(axis=0),
@@ -123,20 +131,20 @@ def binned(
     return steps, means
 
 
-def to_log(job: JobContext, metrics: dict) -> Logged:
+def to_log(job: JobContext, metrics: JobMetrics) -> Logged:
     """What the metrics stage logs: per variant the headline numbers and the per-episode series
     (``step`` = the first episode of each bin of ``tracking.episodes_per_point``), and as a file
     the per-episode table (episodes_mean.csv, every curve at every episode), written to the job's
     folder."""
     scalars = {
         f"{name}/{key}{'_total' if key in SERIES else ''}": float(summary[key])
-        for name, summary in metrics["variants"].items()
+        for name, summary in metrics.variants.items()
         for key in HEADLINE
     }
     per_point = job.cfg.tracking.episodes_per_point
     series = {
         f"{name}/{metric}": binned(values, job.schedule.periods, per_point)
-        for name, curves in metrics["curves"].items()
+        for name, curves in metrics.curves.items()
         for metric, values in curves.items()
         if metric in SERIES
     }
@@ -145,11 +153,11 @@ def to_log(job: JobContext, metrics: dict) -> Logged:
     return Logged(metrics=scalars, series=series, artifacts=[(table, None)])
 
 
-def write_episode_table(metrics: dict, path: Path) -> None:
+def write_episode_table(metrics: JobMetrics, path: Path) -> None:
     """Per-episode means over tests, one column per ``variant/metric``."""
     columns = {
         f"{name}/{metric}": np.asarray(values)
-        for name, curves in metrics["curves"].items()
+        for name, curves in metrics.curves.items()
         for metric, values in curves.items()
     }
     n = len(next(iter(columns.values())))
