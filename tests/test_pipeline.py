@@ -344,3 +344,18 @@ def test_a_sweep_of_switches_on_a_generated_map_attributes_every_unsafe_state(tm
         counted = sum(int(r["count"]) for r in attribution if r["variant"] == row["variant"])
         assert counted == int(row["unsafe_on"]) and int(row["unsafe_off"]) == 0
     assert "## Where the unsafe states come from" in (out / "summary.md").read_text()
+
+
+def test_stage_report_refuses_a_robustness_study(make_cfg, tmp_path):
+    """A study's folder pools many maps: a single sweep's report of it would mix them."""
+    from ffrepro.sweep import STUDY_PLAN, report_on_demand
+
+    (tmp_path / "study").mkdir()
+    (tmp_path / "study" / STUDY_PLAN).write_text("{}")
+    cfg = make_cfg(
+        "stage=report", f"report.sweep={tmp_path / 'study'}",
+        f"tracking.root={tmp_path / 'mlflow'}", f"report.dir={tmp_path / 'reports'}",
+    )  # fmt: skip
+    with pytest.raises(FileNotFoundError, match="is a robustness study"):
+        report_on_demand(cfg)
+    assert not (tmp_path / "reports").exists()

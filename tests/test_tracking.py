@@ -93,13 +93,14 @@ def _mlflow_imports(tree: ast.AST) -> list[int]:
 
 
 def test_only_the_tracking_module_imports_mlflow():
-    src = Path(ffrepro.__file__).parent
+    """In the package and in its Hydra plugins (the launcher, the study's sweeper)."""
+    src = Path(ffrepro.__file__).parents[1]
     found = {
         path.relative_to(src).as_posix(): lines
         for path in sorted(src.rglob("*.py"))
         if (lines := _mlflow_imports(ast.parse(path.read_text(), str(path))))
     }
-    assert set(found) == {"tracking.py"}, found
+    assert set(found) == {"ffrepro/tracking.py"}, found
 
 
 def test_the_scan_sees_lazy_and_dynamic_imports():

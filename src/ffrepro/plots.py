@@ -113,7 +113,7 @@ def pretraining_label(curriculum: bool, dense_reward: str) -> str:
 
 def fig8(panels: list[tuple[bool, str, np.ndarray, float, np.ndarray]], path: Path) -> Path:
     """Fig. 8 from ``(curriculum, dense_reward, visits, greedy_success, holes)`` panels, each
-    curriculum's forms in the order none, potential, eq15."""
+    curriculum's forms in the order they come (the report's: none, eq15, potential)."""
     return heatmaps(
         [(f"{pretraining_label(on, form)}\ngreedy success {success:.0%}",
           visit_heatmap(visits, holes)) for on, form, visits, success, holes in panels],

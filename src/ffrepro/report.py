@@ -30,8 +30,6 @@ from ffrepro.tables import (
     write_table,
 )
 
-FORM_ORDER = ("none", "potential", "eq15")  # Fig. 8's panels within a curriculum (others last)
-
 
 @dataclass
 class Report:

@@ -23,6 +23,9 @@ def _hydra_config(config: DictConfig) -> None:
         HydraConfig.instance().set_config(config)
 
 
+STUDY_PLAN = "study_plan.json"  # a robustness study's folder holds it (ffrepro.robustness.grid)
+
+
 def report_dir(config: DictConfig, sweep_dir: Path) -> Path:
     name = config.report.name or "_".join(sweep_dir.parts[-2:])
     return Path(config.report.dir) / name
@@ -63,6 +66,12 @@ def report_on_demand(config: DictConfig) -> Path:
     """``stage=report``: build (again) the report of a finished sweep."""
     tracking.setup(config.tracking)
     sweep_dir, run_id = find_sweep(config)
+    if (sweep_dir / STUDY_PLAN).exists():  # many maps: one sweep's report would pool them
+        raise FileNotFoundError(
+            f"{sweep_dir} is a robustness study, whose report it builds itself: run the study's "
+            "command again (its finished jobs come from the store), or name a sweep with "
+            "report.sweep=<sweep folder or parent run id>"
+        )
     out = report_dir(config, sweep_dir)
     replaced = (out / "summary.md").exists()
     if run_id is None:

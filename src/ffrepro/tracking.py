@@ -455,6 +455,27 @@ def quiet_stops() -> None:
     _SAY_STOPPED[0] = False
 
 
+def note_killed_job_runs(sweep_dir: str | Path, experiment_name: str) -> None:
+    """A launcher's interrupt: the sweep's job runs its workers ended KILLED, and any they left
+    RUNNING (ended KILLED now), into the one line that says so. A store that fails is said in a
+    line of its own."""
+    parent = parent_run_id(sweep_dir)
+    if parent is None:
+        return
+    try:
+        client = _client()
+        experiment = client.get_experiment_by_name(experiment_name)
+        query = f"tags.mlflow.parentRunId = '{parent}'"
+        found = client.search_runs([experiment.experiment_id], query, max_results=1000)
+        for run in reversed(found):  # (search_runs gives the newest first: the oldest first here)
+            if run.info.status == "RUNNING":
+                client.set_terminated(run.info.run_id, "KILLED")
+            if run.info.status in ("KILLED", "RUNNING"):
+                _KILLED.append(run.info.run_id)
+    except Exception as err:  # the store may be what failed: the line says what it can
+        print(f"ffrepro: could not read the sweep's job runs: {err}", file=sys.stderr)
+
+
 def opened(run_id: str) -> None:
     _OPEN[run_id] = _mlflow().get_tracking_uri()
 

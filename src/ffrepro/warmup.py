@@ -29,14 +29,15 @@ MARKERS = ("agent.pretrain_steps", "agent.runtime_steps")
 
 
 def cold() -> bool:
-    """Whether the Numba cache folder of this code version holds neither loop yet."""
+    """Whether the Numba cache folder of this code version lacks either loop (an interrupted
+    warm-up may have compiled one)."""
     import numba
 
     import ffrepro
 
     ffrepro.use_versioned_numba_cache()
     folder = Path(numba.config.CACHE_DIR)
-    return not any(any(folder.rglob(f"{name}-*.nbi")) for name in MARKERS)
+    return not all(any(folder.rglob(f"{name}-*.nbi")) for name in MARKERS)
 
 
 def compile_part(part: str) -> None:

@@ -23,7 +23,9 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
-PLAN_FILE = "study_plan.json"  # in the sweep's folder: the job count and the start time
+from ffrepro.sweep import STUDY_PLAN
+
+PLAN_FILE = STUDY_PLAN  # in the sweep's folder: the job count and the start time
 
 
 class StudyError(ValueError):

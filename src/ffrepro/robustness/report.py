@@ -140,15 +140,10 @@ def claim_sentence(claim: str, title: str, rows: list[dict], per_map: dict, fact
     return head + tail + "."
 
 
-def _fmt(value, low, high) -> str:
-    from ffrepro.tables import fmt
-
-    return fmt(value, low, high)
-
-
 def write_summary(out: Path, rows, per_map, pooled, factors, table2, study, info) -> Path:
     from ffrepro.claims import CLAIMS
     from ffrepro.paper import TABLE2 as PAPER_TABLE2
+    from ffrepro.tables import fmt
 
     titles = {}
     for verdicts in pooled.values():
@@ -195,7 +190,7 @@ def write_summary(out: Path, rows, per_map, pooled, factors, table2, study, info
               "|---|---|---|---|---|---|---|"]  # fmt: skip
     for r in table2:
         paper = [f"{v:.4g}" for v in PAPER_TABLE2[r["variant"]]]
-        ours = [_fmt(r[k], r[f"{k}_low"], r[f"{k}_high"]) for k in ("wo_cl", "w_cl", "ratio")]
+        ours = [fmt(r[k], r[f"{k}_low"], r[f"{k}_high"]) for k in ("wo_cl", "w_cl", "ratio")]
         lines.append(f"| {r['label']} | {ours[0]} | {paper[0]} | {ours[1]} | {paper[1]} | "
                      f"{ours[2]} | {paper[2]} |")  # fmt: skip
     lines += ["", f"Command `{info['command']}` at commit {info['commit']}, {info['date']}, "

@@ -232,31 +232,11 @@ class _Pool:
 
 
 def _note_killed_runs(config: DictConfig) -> None:
-    """The sweep's job runs that its workers ended KILLED, and any they left RUNNING (ended
-    KILLED now), into :data:`ffrepro.tracking._KILLED` (the one line of the interrupt)."""
-    from mlflow.entities import RunStatus
-    from mlflow.tracking import MlflowClient
-
+    """The sweep's job runs that its workers ended KILLED, and any they left RUNNING, into the
+    one line of the interrupt (:func:`ffrepro.tracking.note_killed_job_runs`)."""
     from ffrepro import tracking
 
-    parent = tracking.parent_run_id(config.hydra.sweep.dir)
-    if parent is None:
-        return
-    try:
-        client = MlflowClient()
-        experiment = client.get_experiment_by_name(config.tracking.experiment)
-        found = client.search_runs(
-            [experiment.experiment_id], f"tags.mlflow.parentRunId = '{parent}'",
-            max_results=1000,
-        )  # fmt: skip
-        for run in reversed(found):  # (the newest first)
-            if run.info.status not in ("KILLED", "RUNNING"):
-                continue
-            if run.info.status == "RUNNING":
-                client.set_terminated(run.info.run_id, RunStatus.to_string(RunStatus.KILLED))
-            tracking._KILLED.append(run.info.run_id)
-    except Exception as err:  # the store may be what failed: the line says what it can
-        print(f"ffrepro: could not read the sweep's job runs: {err}", file=sys.stderr)
+    tracking.note_killed_job_runs(config.hydra.sweep.dir, config.tracking.experiment)
 
 
 def _die_with_parent(parent: int) -> None:
