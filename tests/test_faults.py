@@ -399,7 +399,10 @@ def test_a_killed_sweep_is_marked_killed_next_time_and_its_rerun_completes(tmp_p
     """SIGKILL leaves the runs RUNNING and no worker computing on; the next use of the store
     marks the runs KILLED (their processes are gone). The same sweep run again in its folder
     completes, takes the pretraining it had finished from the store, and counts each job once."""
-    sweep = ["-m", *TINY, "seed=0,1", f"hydra.sweep.dir={tmp_path / 'sweep'}", "report.name=rerun"]
+    # model.epochs=20000: the given models' fit makes a job last ~15 s, long enough to be seen
+    # running (at the smoke's 20 epochs a job took ~3 s and could end between two polls)
+    sweep = ["-m", *TINY, "model.epochs=20000", "seed=0,1", f"hydra.sweep.dir={tmp_path / 'sweep'}",
+             "report.name=rerun"]  # fmt: skip
     proc = start(*sweep, "hydra.launcher.n_jobs=1", cwd=tmp_path)  # (seed 1 after seed 0)
     job = wait_for(lambda: (j := running_job(tmp_path)) and j["tags"]["seed"] == "1" and j,
                    "the second job's run")  # fmt: skip
