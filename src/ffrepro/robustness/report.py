@@ -182,8 +182,9 @@ def write_summary(out: Path, rows, per_map, pooled, factors, table2, study, info
                     side[level].append(f"`{name}` ({r[key]}/{r['n_maps']})")
         lines.append(f"| {claim} | {', '.join(side['agrees']) or '—'} | "
                      f"{', '.join(side['disagrees']) or '—'} |")  # fmt: skip
+    pooled_maps = "/".join(str(n) for n in sorted({r["maps"] for r in table2}))  # as the rows say
     lines += ["", "## Table 2 pooled over maps", "",
-              f"Unsafe states, % of performed steps: the mean over the {len(study.maps)} maps of "
+              f"Unsafe states, % of performed steps: the mean over the {pooled_maps} maps of "
               "each map's mean over its tests, with 95% two-level bootstrap intervals (maps, then "
               "tests), beside the paper's.", "",
               "| variant | W/o CL | paper | W/ CL | paper | W/o / W/ CL | paper |",
