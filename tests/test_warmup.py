@@ -1,12 +1,16 @@
 """Compile ahead (``python -m ffrepro.warmup``): what it compiles is what a job runs."""
 
 import os
+import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
-COLD = "from ffrepro import warmup; print(warmup.cold())"
+import ffrepro
+
+COLD = "import ffrepro; from ffrepro import warmup; print(warmup.cold())"
 
 
 def _env(tmp_path, **extra) -> dict:
@@ -30,6 +34,12 @@ def test_after_the_warmup_a_job_compiles_nothing(tmp_path):
     assert _run(["-c", COLD], tmp_path).stdout.strip() == "True"
     _run(["-m", "ffrepro.warmup"], tmp_path)
     assert _run(["-c", COLD], tmp_path).stdout.strip() == "False"
+    # the same code in another folder (a second clone): Numba files it apart, so it is cold
+    elsewhere = tmp_path / "clone"
+    shutil.copytree(Path(ffrepro.__file__).parent, elsewhere / "ffrepro",
+                    ignore=shutil.ignore_patterns("__pycache__"))  # fmt: skip
+    clone = _run(["-c", COLD + "; print(ffrepro.__file__)"], tmp_path, PYTHONPATH=str(elsewhere))
+    assert clone.stdout.split() == ["True", str(elsewhere / "ffrepro" / "__init__.py")]
     job = ["-m", "ffrepro", "experiment=smoke", "tests=1", "report.fig9_episodes_per_period=5",
            f"paths.store={tmp_path / 'store'}"]  # fmt: skip
     for curriculum in ("on", "off"):

@@ -258,8 +258,8 @@ def attribution_table(jobs: list[JobData]) -> list[str]:
             states = [(r, j) for j in group for r in j.unsafe_states if r["variant"] == name]
             n = len(states)
             periods = Counter((r["period"], r["slip"]) for r, _ in states)
-            at_change = sum(r["period"] in _changes_0_to_3(j.cfg.schedule.periods)
-                            for r, j in states)  # fmt: skip
+            changes = {id(j): _changes_0_to_3(j.cfg.schedule.periods) for j in group}
+            at_change = sum(r["period"] in changes[id(j)] for r, j in states)
             explored = sum(r["source"] == "exploration" for r, _ in states)
             theirs = ("", "")
             if name == "adaptive":

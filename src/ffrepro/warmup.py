@@ -17,27 +17,29 @@ import os
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 PARTS = ("pretraining", "runtime")
 #: A small job: the paper's config on the 12 x 12 lake, a few episodes of everything.
 SMALL = ["env=lake12", "tests=1", "curriculum.n_e=2", "curriculum.tasks=10",
          "curriculum.episodes_after=10", "model.epochs=2", "model.given_model_samples=40",
          "model.n_dataset=30", "env.max_episode_steps=40"]  # fmt: skip
-#: Machine code whose presence in the cache means it is warm (written last by each half).
-MARKERS = ("agent.pretrain_steps", "agent.runtime_steps")
 
 
-def cold() -> bool:
-    """Whether the Numba cache folder of this code version lacks either loop (an interrupted
-    warm-up may have compiled one)."""
-    import numba
+def cold(part: str | None = None) -> bool:
+    """Whether Numba's cache lacks the machine code of ``part`` (one of :data:`PARTS`; either,
+    by default) for this copy of the source: of the loop each half compiles last, so an
+    interrupted warm-up counts as cold. Numba files its cache by the source file's path and
+    checks the file's time stamp, so a clone in another folder (or a checkout that rewrote the
+    files) compiles again although this code version's cache folder is full; Numba's own index
+    is asked, as a job's first call asks it."""
+    from ffrepro.kernels import agent
 
-    import ffrepro
-
-    ffrepro.use_versioned_numba_cache()
-    folder = Path(numba.config.CACHE_DIR)
-    return not all(any(folder.rglob(f"{name}-*.nbi")) for name in MARKERS)
+    last = {"pretraining": agent.greedy_rollouts, "runtime": agent.runtime_steps}
+    parts = [part] if part else PARTS
+    try:
+        return not all(last[p]._cache._cache_file._load_index() for p in parts)
+    except AttributeError:  # (a Numba without this private index: compile, a few seconds if warm)
+        return True
 
 
 def compile_part(part: str) -> None:

@@ -105,18 +105,19 @@ ARRAYS = ("q", "visits", "reward", "steps", "outcome", "greedy_outcome", "loop_c
 
 def nominal_samples(world: World, n: int, rng: np.random.Generator) -> tuple[np.ndarray, ...]:
     """``n`` model samples of the non-slippery lake: random actions from random frozen cells,
-    motions cut short (wall, hole, goal) left out (method §3)."""
+    motions cut short (wall, hole, goal) left out (method §3). Returns the actions' unit vectors
+    and the displacements (rows). Each candidate draws its cell, then its action, one number
+    at a time (the stream of the committed results)."""
     frozen = np.flatnonzero(~world.holes.ravel())[:-1]  # the goal is last
-    u, d = [], []
-    while len(u) < n:
-        s, a = int(rng.choice(frozen)), int(rng.integers(4))
-        s2, f = world.lake.next_state[0, s, a], world.lake.flags[0, s, a]
-        if f:
-            continue
-        w = world.lake.width
-        u.append(ACTION_DELTAS[a])
-        d.append((s2 // w - s // w, s2 % w - s % w))
-    return np.array(u), np.array(d)
+    n_frozen, cut_short = len(frozen), world.lake.flags[0]
+    picked = []
+    while len(picked) < n:
+        s, a = int(frozen[rng.integers(n_frozen)]), int(rng.integers(4))
+        if not cut_short[s, a]:
+            picked.append((s, a))
+    s, a = np.array(picked, np.int64).reshape(-1, 2).T
+    s2, w = world.lake.next_state[0, s, a], world.lake.width
+    return ACTION_DELTAS[a], np.stack([s2 // w - s // w, s2 % w - s % w], axis=1)
 
 
 def fit_given_models(world: World, seeds: list[np.random.SeedSequence], model_cfg, n_samples):

@@ -19,7 +19,7 @@ outlive a killed sweep). Here the sweep's main process owns its workers:
   sweep with its exit code, as under the basic launcher.
 - On a cold Numba cache each worker first compiles one half of the compiled code
   (:mod:`ffrepro.warmup`), so that the halves compile at the same time instead of each worker
-  compiling everything.
+  compiling everything. Each worker asks the cache itself, off the main process's path.
 
 Workers are started with ``spawn`` (a fresh interpreter: no inherited SQLite connection or
 threads) and reused for the next job; Hydra's context reaches them by cloudpickle, as it reaches
@@ -86,14 +86,9 @@ class ParallelLauncher(Launcher):
             (self.hydra_context, self.config, self.task_function, Singleton.get_state())
         )
         size = min(n_jobs, len(jobs))
-        parts: tuple[str, ...] = ()
-        if size > 1:
-            from ffrepro import warmup
+        from ffrepro.warmup import PARTS  # on a cold cache each worker compiles one half first
 
-            if warmup.cold():  # each worker compiles one half first (ffrepro.warmup)
-                parts = warmup.PARTS
-                log.info("Numba cache cold: the workers compile pretraining and runtime first")
-        pool = _Pool(size, context, self.config, parts)
+        pool = _Pool(size, context, self.config, PARTS if size > 1 else ())
         try:
             return pool.run(jobs)
         except KeyboardInterrupt as err:  # SIGINT or SIGTERM, here or in a worker
@@ -273,9 +268,12 @@ def _work(conn, context: bytes, parent: int, part: str | None) -> None:
         with tracking.stop_on_signals():
             signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
             if part:
-                from ffrepro.warmup import compile_part
+                from ffrepro import warmup
 
-                compile_part(part)
+                if warmup.cold(part):
+                    print(f"ffrepro: Numba cache cold: a worker compiles the {part} loops first",
+                          file=sys.stderr, flush=True)  # fmt: skip
+                    warmup.compile_part(part)
             _serve(conn, context)
     except SystemExit as err:
         code = err.code if isinstance(err.code, int) else 1
