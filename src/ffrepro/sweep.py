@@ -43,6 +43,21 @@ def build_and_log(config: DictConfig, sweep_dir: Path, run_id: str) -> Path:
     return out
 
 
+def preload_report() -> None:
+    """Import the report's modules (matplotlib and seaborn, about 1.5 s) in a thread of this
+    process: the parallel launcher calls it when a worker has no job left, so that the sweep's
+    end does not start with them. An import that fails is left to the end, which says why."""
+    import threading
+
+    def load():
+        try:
+            from ffrepro import report  # noqa: F401
+        except Exception:  # (raised again, with its traceback, where the report is built)
+            pass
+
+    threading.Thread(target=load, name="ffrepro-preload-report", daemon=True).start()
+
+
 def find_sweep(config: DictConfig) -> tuple[Path, str | None]:
     """``report.sweep``: ``latest`` (the newest finished sweep), a parent run id or a sweep
     folder."""

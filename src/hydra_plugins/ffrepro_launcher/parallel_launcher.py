@@ -21,6 +21,9 @@ outlive a killed sweep). Here the sweep's main process owns its workers:
   (:mod:`ffrepro.warmup`), so that the halves compile at the same time instead of each worker
   compiling everything. Each worker asks the cache itself, off the main process's path.
 
+When a worker finds no job left, its core is free for the sweep's end: the main process then
+imports the report's modules (:func:`ffrepro.sweep.preload_report`).
+
 Workers are started with ``spawn`` (a fresh interpreter: no inherited SQLite connection or
 threads) and reused for the next job; Hydra's context reaches them by cloudpickle, as it reaches
 joblib's.
@@ -127,6 +130,7 @@ class _Pool:
         self.ctx = multiprocessing.get_context("spawn")
         self.context = context
         self.config = config
+        self.idle = False  # a worker has had no job to take
         self.workers = [_Worker(self.ctx, context, parts[i % len(parts)] if parts else None)
                         for i in range(size)]  # fmt: skip
 
@@ -174,6 +178,11 @@ class _Pool:
         if todo:
             worker.job = todo.pop(0)
             worker.conn.send(worker.job)
+        elif not self.idle:  # a core is free: the report's imports run on it
+            from ffrepro.sweep import preload_report
+
+            self.idle = True
+            preload_report()
 
     def _lost(self, worker: _Worker) -> None:
         """A job whose worker died: its runs are marked KILLED now, the sweep's parent run fails,
