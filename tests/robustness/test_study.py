@@ -2,6 +2,7 @@
 
 import csv
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -155,6 +156,17 @@ def test_the_progress_line_counts_jobs_and_extrapolates_the_time_left():
         "study: 12 of 86 jobs done in 3 min 05 s, about 19 min 01 s left"
     )
     assert callback.progress_line(86, 86, 59.6) == "study: 86 of 86 jobs done in 1 min 00 s"
+
+
+def test_a_study_run_again_in_its_folder_counts_only_its_own_jobs(tmp_path):
+    """The last run's summaries (older than this run's start) are not this run's progress."""
+    started = 1_000_000.0
+    for job, written in ((0, started - 50), (1, started - 1), (2, started), (3, started + 9)):
+        (tmp_path / str(job)).mkdir()
+        (tmp_path / str(job) / "summary.json").write_text("{}")
+        os.utime(tmp_path / str(job) / "summary.json", (written, written))
+    (tmp_path / "4").mkdir()  # a job still running: no summary yet
+    assert callback.jobs_done(tmp_path, started) == 2
 
 
 @pytest.mark.slow

@@ -24,11 +24,19 @@ def _duration(seconds: float) -> str:
 
 
 def progress_line(done: int, total: int, elapsed: float) -> str:
-    """``study: 12 of 86 jobs done in 3 min 05 s, about 19 min 11 s left``."""
+    """``study: 12 of 86 jobs done in 3 min 05 s, about 19 min 01 s left``."""
     line = f"study: {done} of {total} jobs done in {_duration(elapsed)}"
     if 0 < done < total:
         line += f", about {_duration(elapsed / done * (total - done))} left"
     return line
+
+
+def jobs_done(sweep_dir: Path, since: float) -> int:
+    """The jobs that have ended since the study's start ``since`` (in any worker): a job writes
+    its summary.json last. A study run again in its folder finds the last run's files there;
+    they are not counted (their time would make the time left look short)."""
+    summaries = Path(sweep_dir).glob("*/summary.json")
+    return sum(1 for path in summaries if path.stat().st_mtime >= since)
 
 
 class StudyCallback(SweepCallback):
@@ -51,7 +59,7 @@ class StudyCallback(SweepCallback):
         plan = grid.read_plan(sweep_dir)
         if plan is None:
             return
-        done = sum(1 for _ in sweep_dir.glob("*/summary.json"))  # (jobs in other processes too)
+        done = jobs_done(sweep_dir, plan["started"])
         print(progress_line(done, plan["jobs"], time.time() - plan["started"]), flush=True)
 
     def build_report(self, config: DictConfig, sweep_dir: Path, run_id: str) -> Path:
