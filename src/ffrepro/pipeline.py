@@ -25,6 +25,7 @@ from ffrepro.drivers.pretraining import Pretrained
 from ffrepro.drivers.runtime import RuntimeResult
 from ffrepro.envs.lake import GOAL
 from ffrepro.envs.maps import map_hash, map_text
+from ffrepro.stages import figures as figures_stage
 from ffrepro.stages import metrics as metrics_stage
 from ffrepro.stages import pretrain as pretrain_stage
 from ffrepro.stages import runtime as runtime_stage
@@ -104,8 +105,6 @@ def metrics_step(job: JobContext, carried: Carried) -> tuple[dict, Logged]:
 
 
 def figures_step(job: JobContext, carried: Carried) -> tuple[dict, Logged]:
-    from ffrepro.stages import figures as figures_stage  # matplotlib: only to draw
-
     paths, seconds = figures_stage.run(job, carried.pretrained, carried.metrics)
     return {"figures": seconds}, Logged(artifacts=[(path, "figures") for path in paths])
 

@@ -4,7 +4,8 @@ The curriculum-off job also pretrains once per extra dense-reward form (``report
 from the cache after the first time), so that one default sweep yields every panel of Fig. 8.
 The curriculum-on job runs Fig. 9's trace (``fig9.npz``), so the report only draws it
 (``report.fig9_episodes_per_period=0``: no trace, no Fig. 9). ``report.job_figures=false`` leaves
-out the job's own PNGs (the data the report draws is written all the same).
+out the job's own PNGs, and the plotting imports (the data the report draws is written all the
+same).
 """
 
 from __future__ import annotations
@@ -15,7 +16,6 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ffrepro import plots
 from ffrepro.agents.variants import variant_label
 from ffrepro.context import JobContext
 from ffrepro.drivers import runtime
@@ -103,6 +103,8 @@ def run(
     })  # fmt: skip
     if not job.cfg.report.job_figures:
         return [], seconds
+    from ffrepro import plots  # matplotlib and seaborn (about 0.7 s): only to draw
+
     heat = plots.heatmaps(
         [(f"{plots.pretraining_label(on, form)}\ngreedy success {p.greedy_success:.0%}",
           plots.visit_heatmap(p.visits, job.world.holes)) for form, p in pretraining.items()],
