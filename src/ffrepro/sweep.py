@@ -13,7 +13,7 @@ from hydra.core.utils import JobReturn, JobStatus
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig
 
-from ffrepro import tracking
+from ffrepro import tracking, workers
 from ffrepro.config import ConfigError, check_paths
 
 
@@ -105,6 +105,7 @@ class SweepCallback(Callback):
         return build_and_log(config, sweep_dir, run_id)
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
+        workers.start_early(config)  # (it imports while this process opens the parent run)
         _hydra_config(config)
         try:  # Hydra turns a callback's exception into a warning and launches the jobs anyway
             experiment_id = tracking.setup(config.tracking)

@@ -24,9 +24,10 @@ outlive a killed sweep). Here the sweep's main process owns its workers:
 When a worker finds no job left, its core is free for the sweep's end: the main process then
 imports the report's modules (:func:`ffrepro.sweep.preload_report`).
 
-Workers are started with ``spawn`` (a fresh interpreter: no inherited SQLite connection or
-threads) and reused for the next job; Hydra's context reaches them by cloudpickle, as it reaches
-joblib's.
+Workers are forked from a fork server that has imported what a job imports
+(:mod:`ffrepro.workers`; spawned where there is none): a fresh interpreter either way, with no
+inherited SQLite connection or threads. They are reused for the next job; Hydra's context
+reaches them by cloudpickle, as it reaches joblib's.
 """
 
 from __future__ import annotations
@@ -125,9 +126,9 @@ class _Pool:
     """``size`` workers; :meth:`run` hands jobs out in order and returns their results."""
 
     def __init__(self, size: int, context: bytes, config: DictConfig, parts: tuple[str, ...]):
-        import multiprocessing
+        from ffrepro import workers
 
-        self.ctx = multiprocessing.get_context("spawn")
+        self.ctx = workers.context()
         self.context = context
         self.config = config
         self.idle = False  # a worker has had no job to take
@@ -243,26 +244,48 @@ def _note_killed_runs(config: DictConfig) -> None:
     tracking.note_killed_job_runs(config.hydra.sweep.dir, config.tracking.experiment)
 
 
-def _die_with_parent(parent: int) -> None:
-    """End this worker (SIGKILL) when the sweep's main process ends, however it ends."""
-    try:
-        import ctypes
+def _die_with_parent(main: int) -> None:
+    """End this worker (SIGKILL) when the sweep's main process ``main`` ends, however it ends:
+    at once when ``main`` is its parent (spawned), else (forked by the fork server) when a
+    thread sees it gone."""
+    if os.getppid() == main:
+        try:
+            import ctypes
 
-        libc = ctypes.CDLL(None, use_errno=True)
-        if libc.prctl(1, int(signal.SIGKILL), 0, 0, 0) != 0:  # PR_SET_PDEATHSIG
-            raise OSError
-    except (OSError, AttributeError):
-        import threading
-        import time
+            libc = ctypes.CDLL(None, use_errno=True)
+            if libc.prctl(1, int(signal.SIGKILL), 0, 0, 0) != 0:  # PR_SET_PDEATHSIG
+                raise OSError
+            if os.getppid() != main:  # it ended before the line above
+                os.kill(os.getpid(), signal.SIGKILL)
+            return
+        except (OSError, AttributeError):
+            pass
+    import threading
 
-        def watch():
-            while os.getppid() == parent:
-                time.sleep(1.0)
-            os.kill(os.getpid(), signal.SIGKILL)
+    def watch():
+        try:  # a pidfd reads as ready once the process has ended (a zombie too)
+            import select
 
-        threading.Thread(target=watch, daemon=True).start()
-    if os.getppid() != parent:  # it ended before the line above
+            fd = os.pidfd_open(main)
+            select.select([fd], [], [])
+        except (AttributeError, OSError):  # no pidfd (or ``main`` gone already): poll
+            import time
+
+            while _alive(main):
+                time.sleep(0.5)
         os.kill(os.getpid(), signal.SIGKILL)
+
+    threading.Thread(target=watch, name="ffrepro-watch-main", daemon=True).start()
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        pass
+    return True
 
 
 def _work(conn, context: bytes, parent: int, part: str | None) -> None:

@@ -1,0 +1,10 @@
+"""Imported by the parallel launcher's fork server alone (its preload, :mod:`ffrepro.workers`):
+SIGINT and SIGTERM held, then what a job imports, once for every worker forked from it."""
+
+import signal
+
+signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+
+from ffrepro import pipeline, plots, tracking  # noqa: E402, F401
+
+tracking.import_client()

@@ -1,0 +1,38 @@
+"""Where the parallel launcher's workers come from (``hydra/launcher=parallel``): a fork server,
+one process that imports what a job imports once (the pipeline, MLflow with its SQL store, the
+plotting modules: 2-3 s) and forks each worker from there, with all of it loaded.
+
+The sweep's callback starts the server first thing (:func:`start_early`), so it imports on the
+second core while the main process opens the sweep's MLflow run; spawned workers would each
+import everything again, after that, side by side. The server holds SIGINT and SIGTERM
+(:mod:`ffrepro.worker_imports`): it outlives neither the main process (it ends when the main
+process does) nor its own start, and each worker takes the signals once its handlers are in
+place. Where there is no fork server (Windows), the workers are spawned.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+
+from omegaconf import DictConfig
+
+LAUNCHER = "hydra_plugins.ffrepro_launcher.parallel_launcher.ParallelLauncher"
+
+
+def context():
+    """The multiprocessing context the workers start from: the fork server, else spawn."""
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("spawn")
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(["ffrepro.worker_imports"])
+    return ctx
+
+
+def start_early(config: DictConfig) -> None:
+    """Start the fork server now, when ``config`` runs its jobs in the parallel launcher."""
+    if config.hydra.launcher.get("_target_") != LAUNCHER:
+        return
+    if context().get_start_method() == "forkserver":
+        from multiprocessing import forkserver
+
+        forkserver.ensure_running()
