@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Install ffrepro (the exact versions of constraints.txt), then run the paper's experiment:
-# 4 variants x curriculum on/off, 50 tests each, on the 100 x 100 lake (about 26 s on 2 cores,
+# 4 variants x curriculum on/off, 50 tests each, on the 100 x 100 lake (about 23 s on 2 cores,
 # after about 20 s of compiling ahead on a fresh install).
 # Extra arguments go to Hydra.
 set -euo pipefail
