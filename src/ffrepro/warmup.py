@@ -26,12 +26,12 @@ SMALL = ["env=lake12", "tests=1", "curriculum.n_e=2", "curriculum.tasks=10",
 
 
 def cold(part: str | None = None) -> bool:
-    """Whether Numba's cache lacks the machine code of ``part`` (one of :data:`PARTS`; either,
-    by default) for this copy of the source: of the loop each half compiles last, so an
-    interrupted warm-up counts as cold. Numba files its cache by the source file's path and
-    checks the file's time stamp, so a clone in another folder (or a checkout that rewrote the
-    files) compiles again although this code version's cache folder is full; Numba's own index
-    is asked, as a job's first call asks it."""
+    """Whether Numba's cache lacks machine code of ``part`` (one of :data:`PARTS`; either, by
+    default) for this copy of the source. It asks Numba's own index, as a job's first call does,
+    about the function each half compiles last (so an interrupted warm-up counts as cold).
+    Numba files its cache by the source file's path and checks the file's time stamp: a clone
+    in another folder (or a checkout that rewrote the files) compiles again, although this code
+    version's cache folder is full."""
     from ffrepro.kernels import agent
 
     last = {"pretraining": agent.greedy_rollouts, "runtime": agent.runtime_steps}

@@ -2,12 +2,13 @@
 one process that imports what a job imports once (the pipeline, MLflow with its SQL store, the
 plotting modules: 2-3 s) and forks each worker from there, with all of it loaded.
 
-The sweep's callback starts the server first thing (:func:`start_early`), so it imports on the
-second core while the main process opens the sweep's MLflow run; spawned workers would each
+The sweep's callback starts the server first thing (:func:`start_early`), so that it imports on
+the second core while the main process opens the sweep's MLflow run; spawned workers would each
 import everything again, after that, side by side. The server holds SIGINT and SIGTERM
-(:mod:`ffrepro.worker_imports`): it outlives neither the main process (it ends when the main
-process does) nor its own start, and each worker takes the signals once its handlers are in
-place. Where there is no fork server (Windows), the workers are spawned.
+(:mod:`ffrepro.worker_imports`), so a Ctrl-C or a SIGTERM to the whole process group leaves it
+to end when the main process ends; a worker forked from it inherits the held signals and takes
+them once its own handlers are in place. Where there is no fork server (Windows), the workers
+are spawned.
 """
 
 from __future__ import annotations
