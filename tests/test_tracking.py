@@ -168,3 +168,23 @@ def test_log_sends_everything_in_batches_mlflow_accepts(tmp_path, monkeypatch):
         (0, 1.0), (20, 2.0)
     ]  # fmt: skip
     assert [a.path for a in client.list_artifacts(run_id, "files")] == ["files/a.txt"]
+
+
+@pytest.mark.skipif(bool(tracking.USER_URI), reason="MLFLOW_TRACKING_URI set by the user")
+def test_store_entries_are_linked_into_a_local_artifact_store_and_other_files_copied(tmp_path):
+    """A result-store entry is the same file in the run's artifacts (one inode, two names: no
+    second copy of a job's 85 MB); a job's other files are copies."""
+    experiment_id = tracking.setup(OmegaConf.create({"root": str(tmp_path), "experiment": "l"}))
+    entry, table = tmp_path / "entry.npz", tmp_path / "table.csv"
+    entry.write_bytes(b"results")
+    table.write_text("a,b")
+    with tracking.job_run(experiment_id, "links", {}) as run_id:
+        tracking.log(run_id, tracking.Logged(stored=[(entry, "runtime")],
+                                             artifacts=[(table, None)]))  # fmt: skip
+    client = MlflowClient()
+    assert {a.path for a in client.list_artifacts(run_id)} == {"runtime", "table.csv"}
+    folder = tmp_path / "artifacts" / run_id / "artifacts"  # (the local layout)
+    assert client.get_run(run_id).info.artifact_uri == folder.as_uri()
+    assert (folder / "runtime" / "entry.npz").samefile(entry) and entry.stat().st_nlink == 2
+    assert not (folder / "table.csv").samefile(table)
+    assert (folder / "table.csv").read_text() == "a,b"

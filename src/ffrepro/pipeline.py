@@ -70,7 +70,7 @@ def pretrain_step(job: JobContext, carried: Carried) -> tuple[dict, Logged]:
         "pretrain/greedy_success": p.greedy_success,
         "pretrain/goal_rate_last_100": float((p.outcome[:, -100:] == GOAL).mean()),
     }
-    return {"pretrain": summary}, Logged(metrics=metrics, artifacts=[(stored, "pretrain")])
+    return {"pretrain": summary}, Logged(metrics=metrics, stored=[(stored, "pretrain")])
 
 
 def _runtime_logged(job: JobContext, result: RuntimeResult, cached: bool) -> tuple[dict, Logged]:
@@ -82,7 +82,7 @@ def _runtime_logged(job: JobContext, result: RuntimeResult, cached: bool) -> tup
         "lane_steps": int(result.episodes.steps.sum()),
     }
     stored = job.store.path("runtime", job.runtime_key())
-    return {"runtime": summary}, Logged(artifacts=[(stored, "runtime")])
+    return {"runtime": summary}, Logged(stored=[(stored, "runtime")])
 
 
 def runtime_step(job: JobContext, carried: Carried) -> tuple[dict, Logged]:

@@ -31,6 +31,7 @@ import sys
 import time
 import traceback
 import urllib.error
+import urllib.parse
 import urllib.request
 from collections.abc import Sequence
 from contextlib import contextmanager
@@ -308,12 +309,17 @@ def job_run(experiment_id: str, name: str, tags: dict[str, str], parent_id: str 
 class Logged:
     """What a stage hands to tracking for the job's run: params, one-value metrics, series
     (``name -> (steps, values)``, ``step`` = episode) and files (``(path, folder)``, folder
-    None for the top of the run's artifacts). NaN values are left out (undefined)."""
+    None for the top of the run's artifacts). NaN values are left out (undefined).
+
+    ``stored``: files of the result store, which are written once and never changed (a new
+    version is a new file): in a local artifact store they are hard links, not copies (a job's
+    two entries are 85 MB, a robustness study's about 7 GB)."""
 
     params: dict[str, str] = field(default_factory=dict)
     metrics: dict[str, float] = field(default_factory=dict)
     series: dict[str, tuple[Sequence[int], Sequence[float]]] = field(default_factory=dict)
     artifacts: list[tuple[Path, str | None]] = field(default_factory=list)
+    stored: list[tuple[Path, str | None]] = field(default_factory=list)
 
 
 def log(run_id: str, logged: Logged) -> None:
@@ -338,6 +344,29 @@ def log(run_id: str, logged: Logged) -> None:
         client.log_batch(run_id, metrics=batch, params=batch_params)
     for path, folder in logged.artifacts:
         client.log_artifact(run_id, str(path), folder)
+    if logged.stored:
+        root = _local_artifacts(client, run_id)
+        for path, folder in logged.stored:
+            if root is None or not _hard_link(Path(path), root / (folder or "")):
+                client.log_artifact(run_id, str(path), folder)
+
+
+def _local_artifacts(client: MlflowClient, run_id: str) -> Path | None:
+    """The run's artifact folder when the artifact store is a local folder, else None."""
+    uri = urllib.parse.urlparse(client.get_run(run_id).info.artifact_uri)
+    return Path(urllib.request.url2pathname(uri.path)) if uri.scheme == "file" else None
+
+
+def _hard_link(path: Path, folder: Path) -> bool:
+    """``path`` into ``folder`` as a hard link; False where it cannot be one (another file
+    system, a file system without links): MLflow then copies it."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        (folder / path.name).unlink(missing_ok=True)
+        os.link(path, folder / path.name)
+    except OSError:
+        return False
+    return True
 
 
 def parent_run_id(sweep_dir: str | Path) -> str | None:
