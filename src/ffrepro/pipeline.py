@@ -91,7 +91,7 @@ def runtime_step(job: JobContext, carried: Carried) -> tuple[dict, Logged]:
 
 
 def stored_runtime_step(job: JobContext, carried: Carried) -> tuple[dict, Logged]:
-    """The runtime results a metrics or figures stage run alone reads (loaded by run_job)."""
+    """The runtime results a metrics or figures stage run alone reads (loaded by :func:`plan`)."""
     return _runtime_logged(job, carried.result, True)
 
 

@@ -18,11 +18,12 @@ from ffrepro import plots
 from ffrepro.claims import Verdict, judge
 from ffrepro.envs.maps import holes_of
 from ffrepro.lake_map import lake_map
-from ffrepro.results import JobData, fig9_data, first_job, load_jobs
+from ffrepro.results import JobData, fig9_data, load_jobs
 from ffrepro.tables import (
     ATTRIBUTION_FIELDS,
     SweepTables,
     attribution_table,
+    first_job,
     sweep_tables,
     table2_beside_paper,
     write_convergence,

@@ -121,10 +121,6 @@ def counted_once(jobs: list[JobData]) -> list[JobData]:
     return kept
 
 
-def first_job(jobs: list[JobData], curriculum: str) -> JobData | None:
-    return next((j for j in jobs if j.curriculum == curriculum), None)
-
-
 def fig9_data(job: JobData, episodes_per_period: int) -> dict | None:
     """Fig. 9's trace: the one the job stored (``fig9.npz``, curriculum-on jobs), else run now
     from the job's stored pretraining (None if that is not in the store: a code edit changes its

@@ -69,7 +69,7 @@ def _replace_from_temporary(path: Path, write) -> None:
 
 def write_npz(path: str | Path, arrays: dict[str, np.ndarray], compress: bool = True) -> Path:
     """Write ``arrays`` and their checksum to ``path`` atomically; ``compress=False`` skips
-    zlib (the store's large entries: seconds a job faster, about 3 times the size)."""
+    zlib (the store's large entries: 0.3-0.6 s an entry faster, 2-6 times the size)."""
     path = Path(path)
     arrays = {name: np.asarray(value) for name, value in arrays.items()}
     content = arrays | {CHECKSUM: np.array(digest(arrays))}
@@ -170,4 +170,4 @@ class Store:
         path.parent.mkdir(parents=True, exist_ok=True)
         meta_text = json.dumps(meta, indent=1, sort_keys=True, default=str)
         write_text(path.with_suffix(".json"), meta_text)
-        return write_npz(path, arrays, compress=False)  # (Q-tables hardly compress: 1-2 s)
+        return write_npz(path, arrays, compress=False)  # (zlib: 0.3-0.6 s an entry)

@@ -276,12 +276,17 @@ def attribution_table(jobs: list[JobData]) -> list[str]:
     return lines
 
 
+def first_job(jobs: list[JobData], curriculum: str) -> JobData | None:
+    """The sweep's first job (the lowest master seed) of ``curriculum``, None if it has none."""
+    return next((j for j in jobs if j.curriculum == curriculum), None)
+
+
 def pretraining_rows(jobs: list[JobData]) -> list[dict]:
     """Fig. 8's numbers: per dense-reward form pretrained by the first job of each curriculum,
     its greedy success and the share of cells it visited (curriculum starts count as visits)."""
     rows = []
     for curriculum in ("off", "on"):
-        job = next((j for j in jobs if j.curriculum == curriculum), None)
+        job = first_job(jobs, curriculum)
         for form, p in ({} if job is None else job.pretraining).items():
             rows.append({"curriculum": curriculum, "dense_reward": form,
                          "greedy_success": p.greedy_success,

@@ -88,7 +88,8 @@ def _client(uri: str | None = None) -> MlflowClient:
 
 def import_client() -> None:
     """Import everything a job's first MLflow call imports (MLflow, and for an SQLite store its
-    SQLAlchemy store and migrations): what ``python -m ffrepro.bench`` times as a job's imports."""
+    SQLAlchemy store and migrations): what the parallel launcher's fork server imports for its
+    workers (:mod:`ffrepro.worker_imports`), and ``python -m ffrepro.bench`` times."""
     _mlflow()
     import mlflow.store.tracking.sqlalchemy_store  # noqa: F401
 
@@ -498,8 +499,8 @@ def note_killed_job_runs(sweep_dir: str | Path, experiment_name: str) -> None:
         found = client.search_runs([experiment.experiment_id], query, max_results=1000)
         for run in reversed(found):  # (search_runs gives the newest first: the oldest first here)
             if run.info.status == "RUNNING":
-                client.set_terminated(run.info.run_id, "KILLED")
-            if run.info.status in ("KILLED", "RUNNING"):
+                client.set_terminated(run.info.run_id, KILLED)
+            if run.info.status in (KILLED, "RUNNING"):
                 _KILLED.append(run.info.run_id)
     except Exception as err:  # the store may be what failed: the line says what it can
         print(f"ffrepro: could not read the sweep's job runs: {err}", file=sys.stderr)

@@ -25,8 +25,6 @@ from omegaconf import DictConfig, OmegaConf
 
 from ffrepro.sweep import STUDY_PLAN
 
-PLAN_FILE = STUDY_PLAN  # in the sweep's folder: the job count and the start time
-
 
 class StudyError(ValueError):
     """A study section that cannot be laid out; the message names the key."""
@@ -44,10 +42,6 @@ class Factor:
 
     def overrides(self, level) -> list[str]:
         return [self.override.replace("{level}", label(level))]
-
-    def setting(self, level) -> str:
-        """How the report names a level: ``exploration.shielded=false``."""
-        return f"{self.key or self.name}={label(level)}"
 
 
 def label(value) -> str:
@@ -140,13 +134,13 @@ def write_plan(config: DictConfig, total: int) -> Path:
     """``study_plan.json`` in the sweep's folder: what the progress line counts against."""
     folder = Path(config.hydra.sweep.dir)
     folder.mkdir(parents=True, exist_ok=True)
-    path = folder / PLAN_FILE
+    path = folder / STUDY_PLAN  # the job count and the start time
     path.write_text(json.dumps({"jobs": total, "started": time.time()}))
     return path
 
 
 def read_plan(sweep_dir: Path) -> dict | None:
-    path = Path(sweep_dir) / PLAN_FILE
+    path = Path(sweep_dir) / STUDY_PLAN
     try:
         return json.loads(path.read_text())
     except (FileNotFoundError, ValueError):

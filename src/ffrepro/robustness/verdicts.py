@@ -58,10 +58,7 @@ def completed(level_jobs: list, default_jobs: list) -> list:
             continue
         ran = set(level.summary["variants"])
         summary = dict(level.summary)
-        summary["variants"] = {
-            name: level.summary["variants"].get(name, s)
-            for name, s in default.summary["variants"].items()
-        } | level.summary["variants"]
+        summary["variants"] = default.summary["variants"] | level.summary["variants"]
         unsafe = None
         if level.unsafe_states is not None and default.unsafe_states is not None:
             unsafe = [r for r in default.unsafe_states if r["variant"] not in ran]
@@ -117,9 +114,9 @@ def groups(jobs: list, study: DictConfig, factors: list[Factor]) -> dict:
         else:
             ofat.setdefault((factor, level, map_of(job)), []).append(job)
     out = {(DEFAULTS, ""): {k: defaults[k] for k in study.maps if k in defaults}}
+    base = {k: [j for j in defaults[k] if j.summary["seed"] == seed0]
+            for k in study.factor_maps if k in defaults}  # fmt: skip
     for f in factors:
-        base = {k: [j for j in defaults[k] if j.summary["seed"] == seed0]
-                for k in study.factor_maps if k in defaults}  # fmt: skip
         for i, value in enumerate(f.levels):
             level = label(value)
             if not f.rerun:
@@ -135,10 +132,18 @@ def groups(jobs: list, study: DictConfig, factors: list[Factor]) -> dict:
 
 def judged(grouped: dict, metrics_cfg) -> tuple[dict, dict]:
     """Per group and map, and per group with its maps pooled (tests pooled: the claims' rules on
-    all of the group's jobs at once), ``{claim: Verdict}``."""
-    per_map = {key: {k: judge(js, metrics_cfg) for k, js in maps.items()}
-               for key, maps in grouped.items()}  # fmt: skip
-    pooled = {key: judge([j for js in maps.values() for j in js], metrics_cfg) if maps else {}
+    all of the group's jobs at once), ``{claim: Verdict}``. The same jobs are judged once (each
+    factor's default level is the replication's jobs on the factor maps)."""
+    verdicts: dict[tuple[int, ...], dict] = {}
+
+    def once(js: list) -> dict:
+        key = tuple(map(id, js))
+        if key not in verdicts:
+            verdicts[key] = judge(js, metrics_cfg)
+        return verdicts[key]
+
+    per_map = {key: {k: once(js) for k, js in maps.items()} for key, maps in grouped.items()}
+    pooled = {key: once([j for js in maps.values() for j in js]) if maps else {}
               for key, maps in grouped.items()}  # fmt: skip
     return per_map, pooled
 

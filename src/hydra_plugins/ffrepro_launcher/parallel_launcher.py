@@ -9,9 +9,10 @@ outlive a killed sweep). Here the sweep's main process owns its workers:
   worker with the same signal; each ends its job's MLflow run KILLED without a word, and the main
   process prints the one line that names every run it ended, the sweep's parent run included,
   and exits with 128 + the signal (:func:`ffrepro.tracking.stop_on_signals`).
-- A worker dies with the main process (Linux ``PR_SET_PDEATHSIG``, else it polls its parent), so
-  a SIGKILL leaves no job computing; the runs it leaves RUNNING are marked KILLED the next time
-  ffrepro uses the store, as a single process's are.
+- A worker dies with the main process (``PR_SET_PDEATHSIG`` when it is its child, else a thread
+  that watches it: :func:`_die_with_main`), so a SIGKILL leaves no job computing; the runs it
+  leaves RUNNING are marked KILLED the next time ffrepro uses the store, as a single process's
+  are.
 - A worker that dies alone (SIGKILL, out of memory) fails its job, in one line: its run is marked
   KILLED at once, the sweep's parent run FAILED, and the other jobs go on; the sweep then exits
   with 1 and builds no report.
@@ -109,8 +110,9 @@ class ParallelLauncher(Launcher):
 class _Worker:
     def __init__(self, ctx, context: bytes, part: str | None = None):
         self.conn, child = ctx.Pipe()
-        # the worker starts with SIGINT and SIGTERM held, and takes them once its handlers are in
-        # place: a signal during its start-up is acted on, without a traceback
+        # the worker starts with SIGINT and SIGTERM held (a spawned one from this mask, a forked
+        # one from the fork server's), and takes them once its handlers are in place: a signal
+        # during its start-up is acted on, without a traceback
         held = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
         try:
             self.process = ctx.Process(target=_work, args=(child, context, os.getpid(), part),
@@ -244,7 +246,7 @@ def _note_killed_runs(config: DictConfig) -> None:
     tracking.note_killed_job_runs(config.hydra.sweep.dir, config.tracking.experiment)
 
 
-def _die_with_parent(main: int) -> None:
+def _die_with_main(main: int) -> None:
     """End this worker (SIGKILL) when the sweep's main process ``main`` ends, however it ends:
     at once when ``main`` is its parent (spawned), else (forked by the fork server) when a
     thread sees it gone."""
@@ -288,10 +290,10 @@ def _alive(pid: int) -> bool:
     return True
 
 
-def _work(conn, context: bytes, parent: int, part: str | None) -> None:
+def _work(conn, context: bytes, main: int, part: str | None) -> None:
     """A worker: compile ``part`` (:mod:`ffrepro.warmup`), then run the jobs it is sent, one at a
     time, until it is sent None."""
-    _die_with_parent(parent)
+    _die_with_main(main)
     from ffrepro import tracking
 
     tracking.quiet_stops()  # the main process prints the line of an interrupt
