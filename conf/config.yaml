@@ -20,6 +20,10 @@ paths:
   # content-addressed results: the pretraining cache and what each stage leaves for the next
   store: ${oc.env:FFREPRO_STORE,${hydra:runtime.cwd}/.ffrepro}
 
+store:                # what the result store keeps (python -m ffrepro.store du | verify | gc)
+  keep_q_tables: false           # also each job's final runtime Q-tables (V x T x S x 4, float64;
+                                 # no stage reads them)
+
 report:               # the sweep's report (reports/<name>/), method §10-11
   dir: ${hydra:runtime.cwd}/reports
   name: null                     # default: the sweep's folder name (date_time)

@@ -16,17 +16,22 @@ ENV_ID = "ffrepro/TimeVariantFrozenLake-v0"
 CONF_DIR = str(Path(__file__).resolve().parent / "conf")
 
 
-MODEL_CODE = ("envs", "agents", "kernels", "drivers", "rng.py")  # what results depend on
+#: The code the stored results depend on (folders: every module in them) ...
+MODEL_CODE = ("envs", "agents", "kernels", "drivers", "rng.py")
+#: ... but these (the Gymnasium wrapper: no stage runs it; the benchmarks are in bench.py, the
+#: plotting in plots.py, both outside): editing them keeps every stored entry.
+NOT_MODEL_CODE = ("envs/gym_env.py",)
 
 
-def source_hash(parts: tuple[str, ...] = MODEL_CODE) -> str:
-    """A hash of the package's model code: the code version of caches and results."""
-    root = Path(__file__).parent
+def source_hash(root: Path = Path(__file__).parent) -> str:
+    """A hash of the package's model code (:data:`MODEL_CODE`): the code version of caches and
+    results. ``root``: the package's folder."""
     digest = hashlib.sha256()
-    for part in parts:
+    for part in MODEL_CODE:
         paths = [root / part] if part.endswith(".py") else sorted((root / part).rglob("*.py"))
         for path in paths:
-            digest.update(path.read_bytes())
+            if path.relative_to(root).as_posix() not in NOT_MODEL_CODE:
+                digest.update(path.read_bytes())
     return digest.hexdigest()[:16]
 
 

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import subprocess
 import sys
 import tempfile
@@ -44,9 +45,10 @@ from hydra import compose, initialize_config_dir
 
 import ffrepro
 from ffrepro.agents.curriculum import task_starts
+from ffrepro.agents.dynamics_model import DynamicsModels
 from ffrepro.agents.shield import predicted_cells
 from ffrepro.agents.variants import variants_from_config
-from ffrepro.drivers.model_training import benchmark_retraining
+from ffrepro.drivers.model_training import fit
 from ffrepro.drivers.pretraining import PRETRAIN_STREAM, RUNTIME_STREAM, PretrainSettings, pretrain
 from ffrepro.drivers.runtime import adapt
 from ffrepro.envs.lake import dense_reward_table
@@ -158,6 +160,22 @@ def bench_agents(
         out[f"{name}_speedup_over_reference"] = fast / ref
         out[f"{name}_retraining_rounds"] = res.retraining_rounds
     return out
+
+
+def benchmark_retraining(n_lanes: int = 200, n_samples: int = 1000, repeats: int = 1) -> float:
+    """Seconds per batched retraining round of ``n_lanes`` lanes (best of ``repeats``)."""
+    rng = np.random.default_rng(0)
+    models = DynamicsModels(n_lanes, np.arange(n_lanes))
+    u = rng.integers(-1, 2, size=(n_lanes, n_samples, 2))
+    slip = rng.integers(0, 4, size=(n_lanes, 1, 1))
+    d = u * (1 + slip)
+    counts = np.full(n_lanes, n_samples)
+    best = math.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fit(models, np.arange(n_lanes), u, d, counts)
+        best = min(best, time.perf_counter() - t0)
+    return best
 
 
 def job_overheads(sweep_dir: Path) -> dict[str, float]:

@@ -85,6 +85,7 @@ def _validate(cfg: DictConfig) -> None:
     _number(cfg, "exploration.epsilon_adapt", 0.0, 1.0)
     _bool(cfg, "exploration.shielded")
     _bool(cfg, "fear_field.reset_on_retrain")
+    _bool(cfg, "store.keep_q_tables")
     _number(cfg, "qlearning.runtime_epsilon", 0.0, 1.0)
     _number(cfg, "tracking.episodes_per_point", 1, inf, integer=True)
     for key in (

@@ -7,7 +7,7 @@ from functools import cached_property
 from pathlib import Path
 
 import numpy as np
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, ListConfig, OmegaConf
 
 import ffrepro
 from ffrepro.agents.variants import Variant, variants_from_config
@@ -19,8 +19,58 @@ from ffrepro.kernels.agent import Params
 from ffrepro.lake_map import lake_map
 from ffrepro.store import Store, key_of
 
-#: The model's settings only retraining (at runtime) reads: a sweep over them pretrains once.
-RUNTIME_MODEL_KEYS = ("n_dataset", "buffer_size")
+# The cache keys (method §8): each is a hash of the whole resolved job config, the map and the code
+# version, minus the keys below, so a new key enters both keys without an edit here. Each entry is
+# a dotted key or a section (all its keys, the new ones too); tests/test_keys.py checks that every
+# key conf/ declares is decided: in one of these lists or in PRETRAINING.
+
+#: Keys that cannot change what a job stores (what to run, where, what to log and report, how to
+#: judge it afterwards, the study's labels): in neither key.
+NOT_RESULTS = ("stage", "paths", "store", "report", "tracking", "metrics", "study", "hydra")
+
+#: Keys only the runtime (§8.2) reads: in the runtime key, not the pretraining's, so a sweep over
+#: them pretrains once. A new runtime-only key is declared by adding it here.
+RUNTIME_ONLY = (
+    "agent", "schedule", "fear_field", "exploration", "env.slip_prob",
+    "shield.feedback_fear_field", "qlearning.runtime_epsilon",
+    "model.n_dataset", "model.buffer_size",
+)  # fmt: skip
+
+#: Keys the pretraining (§8.1) reads: in both keys. (The keys need no such list, they take all but
+#: the two above; it is the decision tests/test_keys.py asks of each new key.)
+PRETRAINING = (
+    "seed", "tests", "env.map", "env.max_episode_steps", "env.rewards", "env.generator",
+    "curriculum", "qlearning.alpha", "qlearning.gamma", "qlearning.q_init",
+    "qlearning.shield_aware_bootstrap", "qlearning.num_envs", "shield.feedback_shield",
+    "model.hidden", "model.learning_rate", "model.batch_size", "model.epochs",
+    "model.given_model_samples",
+)  # fmt: skip
+
+
+def covered(key: str, sections: tuple[str, ...]) -> bool:
+    """``key`` (dotted) is one of ``sections`` or inside one."""
+    return any(key == s or key.startswith(s + ".") for s in sections)
+
+
+def config_leaves(cfg: DictConfig, leave_out: tuple[str, ...]) -> dict:
+    """Every leaf of ``cfg`` (dotted key: resolved value; a list is a leaf) outside
+    ``leave_out``. Left-out keys are never resolved (``paths`` needs Hydra's runtime)."""
+    leaves = {}
+
+    def walk(node, prefix):
+        for key, value in node.items_ex(resolve=False):
+            name = f"{prefix}{key}"
+            if covered(name, leave_out):
+                continue
+            if isinstance(value, DictConfig):
+                walk(value, f"{name}.")
+            else:
+                value = node[key]  # resolved
+                leaves[name] = OmegaConf.to_container(value, resolve=True) \
+                    if isinstance(value, ListConfig) else value
+
+    walk(cfg, "")
+    return leaves
 
 
 @dataclass
@@ -73,27 +123,14 @@ class JobContext:
         return settings
 
     def pretrain_key(self, settings: PretrainSettings) -> str:
-        """Everything that determines a pretraining (method §8), and the code version."""
-        c = self.cfg
-        q = OmegaConf.to_container(c.qlearning)
-        q.pop("runtime_epsilon", None)  # runtime only: a sweep over it pretrains once
-        model = {k: v for k, v in c.model.items() if k not in RUNTIME_MODEL_KEYS}
-        return key_of({
-            "map": self.desc, "rewards": dict(c.env.rewards), "steps": c.env.max_episode_steps,
-            "settings": settings.__dict__, "q": q,
-            "feedback": c.shield.feedback_shield, "model": model,
-            "seed": c.seed, "tests": c.tests, "code": ffrepro.source_hash(),
-        })  # fmt: skip
+        """The pretraining's key: the config but :data:`NOT_RESULTS` and :data:`RUNTIME_ONLY`
+        (with ``settings``' dense reward: Fig. 8's extra forms), the map, the code version."""
+        config = config_leaves(self.cfg, NOT_RESULTS + RUNTIME_ONLY)
+        config["curriculum.dense_reward"] = settings.dense_reward
+        return key_of({"config": config, "settings": settings.__dict__, "map": self.desc,
+                       "code": ffrepro.source_hash()})
 
     def runtime_key(self) -> str:
-        c = self.cfg
-        return key_of({
-            "pretrain": self.pretrain_key(self.pretrain_settings()),
-            "variants": OmegaConf.to_container(c.agent.variants),
-            "schedule": self.schedule.periods, "slip_prob": c.env.slip_prob,
-            "shield": OmegaConf.to_container(c.shield),
-            "fear_field": OmegaConf.to_container(c.fear_field),
-            "exploration": OmegaConf.to_container(c.exploration),
-            "runtime_epsilon": c.qlearning.runtime_epsilon,
-            "model": {k: c.model[k] for k in RUNTIME_MODEL_KEYS},
-        })  # fmt: skip
+        """The runtime results' key: the pretraining's and the config but :data:`NOT_RESULTS`."""
+        return key_of({"pretrain": self.pretrain_key(self.pretrain_settings()),
+                       "config": config_leaves(self.cfg, NOT_RESULTS)})

@@ -1,7 +1,12 @@
 """Content-addressed results: the pretraining cache and what each stage leaves for the next.
 
-A result is stored under ``<root>/<kind>/<key>.npz`` (uncompressed; with a ``.json`` of what made
-it), ``key`` a hash of everything that determines it (config values, the map, the code version).
+A result is stored under ``<root>/<kind>/<key>.npz`` (with a ``.json`` of what made it and the code
+version), ``key`` a hash of everything that determines it (the job's config, the map, the code
+version: :meth:`ffrepro.context.JobContext.pretrain_key`). Entries are compact (:data:`FORMAT`):
+each array in the narrowest type that holds its values exactly (integers by their range, float64
+that round-trips through float32 as float32), zlib-compressed, widened back on reading, so a
+result reads back bit for bit. Entries of the format before (full types, uncompressed) read as
+they are.
 Pretraining is the cache: any later job, in any process or launcher, that would pretrain the same
 thing loads it instead, and a per-key file lock makes concurrent jobs with the same key compute it
 once. Runtime results are stored and reused the same way (a sweep run again redoes only the
@@ -19,6 +24,8 @@ later job on that host takes over once that process is gone (filesystems without
 
 from __future__ import annotations
 
+import argparse
+import datetime
 import hashlib
 import json
 import os
@@ -30,8 +37,31 @@ from pathlib import Path
 import numpy as np
 from filelock import FileLock
 
+from ffrepro import source_hash
+
 #: The array that holds the SHA-256 of the others in every ``.npz`` written here.
 CHECKSUM = "__sha256__"
+#: The array of a compact store entry that names each array's type before narrowing (a JSON map).
+DTYPES = "__dtypes__"
+#: The entry format :meth:`Store.save` writes (in each entry's ``.json``; none: the one before).
+FORMAT = 2
+_NARROW_INTS = (np.uint8, np.int8, np.uint16, np.int16, np.uint32, np.int32, np.uint64)
+
+
+def narrowest(value: np.ndarray) -> np.ndarray:
+    """``value`` in the narrowest type that holds it exactly: integers by their range, float64
+    as float32 where every value round-trips bit for bit; anything else as it is."""
+    if value.size and value.dtype.kind in "iu":
+        low, high = value.min(), value.max()
+        for dtype in _NARROW_INTS:
+            info = np.iinfo(dtype)
+            if dtype().itemsize < value.itemsize and info.min <= low and high <= info.max:
+                return value.astype(dtype)
+    if value.size and value.dtype == np.float64:
+        single = value.astype(np.float32)
+        if np.array_equal(single.astype(np.float64).view(np.int64), value.view(np.int64)):
+            return single
+    return value
 
 
 def key_of(payload: dict) -> str:
@@ -67,16 +97,15 @@ def _replace_from_temporary(path: Path, write) -> None:
         tmp.unlink(missing_ok=True)
 
 
-def write_npz(path: str | Path, arrays: dict[str, np.ndarray], compress: bool = True) -> Path:
-    """Write ``arrays`` and their checksum to ``path`` atomically; ``compress=False`` skips
-    zlib (the store's large entries: 0.3-0.6 s an entry faster, 2-6 times the size)."""
+def write_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> Path:
+    """Write ``arrays`` (zlib-compressed) and their checksum to ``path`` atomically."""
     path = Path(path)
     arrays = {name: np.asarray(value) for name, value in arrays.items()}
     content = arrays | {CHECKSUM: np.array(digest(arrays))}
 
     def write(tmp: Path) -> None:
         with open(tmp, "wb") as handle:
-            (np.savez_compressed if compress else np.savez)(handle, **content)
+            np.savez_compressed(handle, **content)
 
     _replace_from_temporary(path, write)
     return path
@@ -153,7 +182,7 @@ class Store:
         :meth:`damaged`)."""
         path = self.path(kind, key)
         try:
-            return read_npz(path)
+            return widened(read_npz(path))
         except FileNotFoundError:
             return None
         except Damaged as err:
@@ -166,8 +195,157 @@ class Store:
         return not path.exists() and corrupt_path(path).exists()
 
     def save(self, kind: str, key: str, arrays: dict[str, np.ndarray], meta: dict) -> Path:
+        """Store ``arrays`` compact (:data:`FORMAT`); the ``.json`` gets ``meta``, the format
+        and the code version (:func:`ffrepro.source_hash`)."""
         path = self.path(kind, key)
         path.parent.mkdir(parents=True, exist_ok=True)
+        meta = meta | {"format": FORMAT, "code": source_hash()}
         meta_text = json.dumps(meta, indent=1, sort_keys=True, default=str)
         write_text(path.with_suffix(".json"), meta_text)
-        return write_npz(path, arrays, compress=False)  # (zlib: 0.3-0.6 s an entry)
+        arrays = {name: np.asarray(value) for name, value in arrays.items()}
+        dtypes = {name: value.dtype.str for name, value in arrays.items()}
+        narrow = {name: narrowest(value) for name, value in arrays.items()}
+        return write_npz(path, narrow | {DTYPES: np.array(json.dumps(dtypes, sort_keys=True))})
+
+
+def widened(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """A compact entry's arrays in their types before narrowing (an older entry: as it is)."""
+    dtypes = arrays.pop(DTYPES, None)
+    if dtypes is None:
+        return arrays
+    return {name: arrays[name].astype(dtype, copy=False)
+            for name, dtype in json.loads(str(dtypes)).items()}
+
+
+# python -m ffrepro.store du | verify | gc: the store's housekeeping.
+
+
+def entries(root: Path) -> Iterator[tuple[str, Path, dict]]:
+    """Every entry of the store at ``root``: its kind, its ``.npz`` and its ``.json`` (empty
+    when missing or unreadable)."""
+    for path in sorted(root.glob("*/*.npz")):
+        try:
+            meta = json.loads(path.with_suffix(".json").read_text())
+        except (OSError, ValueError):
+            meta = {}
+        yield path.parent.name, path, meta
+
+
+def code_of(meta: dict) -> str:
+    """The code version an entry was computed with (``unknown``: written before :data:`FORMAT`
+    2, which recorded none)."""
+    return str(meta.get("code", "unknown"))
+
+
+def _size(path: Path) -> int:
+    return sum(p.stat().st_size for p in (path, path.with_suffix(".json")) if p.exists())
+
+
+def _mb(n: int) -> str:
+    return f"{n / 1e6:,.1f} MB"
+
+
+def du(root: Path) -> None:
+    """Bytes by kind and by code version (the current one marked), and in all."""
+    current = source_hash()
+    by_kind, by_code, total, count = {}, {}, 0, 0
+    for kind, path, meta in entries(root):
+        size = _size(path)
+        by_kind[kind] = by_kind.get(kind, 0) + size
+        code = code_of(meta)
+        by_code[code] = by_code.get(code, 0) + size
+        total, count = total + size, count + 1
+    set_aside = sorted(root.glob("*/*.npz.corrupt"))
+    print(f"store {root}: {count} entries, {_mb(total)}")
+    for kind, size in sorted(by_kind.items()):
+        print(f"  kind {kind:12s} {_mb(size):>12s}")
+    for code, size in sorted(by_code.items()):
+        mark = "  (this code version)" if code == current else ""
+        print(f"  code {code:16s} {_mb(size):>12s}{mark}")
+    if set_aside:
+        size = sum(p.stat().st_size for p in set_aside)
+        print(f"  set aside as damaged: {len(set_aside)} files, {_mb(size)}")
+
+
+def verify(root: Path) -> int:
+    """Read every entry back against its checksum; one line per damaged one. Returns the number
+    damaged (left in place: gc or the next job that needs it sets them aside)."""
+    damaged = count = 0
+    for _, path, _ in entries(root):
+        count += 1
+        try:
+            read_npz(path)
+        except Damaged as err:
+            damaged += 1
+            print(f"damaged: {err}")
+    print(f"verify {root}: {count} entries, {damaged} damaged")
+    return damaged
+
+
+def gc(root: Path, older_than: float | None = None, dry_run: bool = False) -> int:
+    """Remove the entries of other code versions (and files set aside as damaged); with
+    ``older_than`` (a POSIX time) instead those written before it. Says what it frees first.
+    Returns the bytes freed (or that would be)."""
+    current = source_hash()
+    doomed = []
+    for _, path, meta in entries(root):
+        stale = (path.stat().st_mtime < older_than) if older_than is not None \
+            else code_of(meta) != current
+        if stale:
+            doomed += [p for p in (path, path.with_suffix(".json")) if p.exists()]
+    if older_than is None:
+        doomed += sorted(root.glob("*/*.npz.corrupt"))
+    freed = sum(p.stat().st_size for p in doomed)
+    what = f"before {_date(older_than)}" if older_than is not None else \
+        f"of code versions other than {current}, and damaged files"
+    verb = "would free" if dry_run else "frees"
+    print(f"gc {root}: {len(doomed)} files {what}; {verb} {_mb(freed)}")
+    if not dry_run:
+        for path in doomed:
+            path.unlink(missing_ok=True)
+    return freed
+
+
+def _date(when: float) -> str:
+    return datetime.datetime.fromtimestamp(when, datetime.UTC).isoformat()
+
+
+def _parse_date(text: str) -> float:
+    try:
+        when = datetime.datetime.fromisoformat(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a date (YYYY-MM-DD[THH:MM]): {text!r}") from None
+    if when.tzinfo is None:
+        when = when.replace(tzinfo=datetime.UTC)
+    return when.timestamp()
+
+
+def main(argv: list[str] | None = None) -> int:
+    default = os.environ.get("FFREPRO_STORE", ".ffrepro")
+    parser = argparse.ArgumentParser(
+        prog="python -m ffrepro.store", description="The result store's housekeeping.")
+    parser.add_argument("--store", default=default,
+                        help=f"the store's folder ($FFREPRO_STORE or ./.ffrepro: {default})")
+    commands = parser.add_subparsers(dest="command", required=True)
+    commands.add_parser("du", help="size by kind and by code version")
+    commands.add_parser("verify", help="check every entry's checksum (exit 1 if one is damaged)")
+    collect = commands.add_parser(
+        "gc", help="remove entries of other code versions (or older than a date)")
+    collect.add_argument("--older-than", type=_parse_date, metavar="DATE",
+                         help="remove the entries written before DATE (UTC) instead")
+    collect.add_argument("--dry-run", action="store_true", help="say what it frees, remove nothing")
+    args = parser.parse_args(argv)
+    root = Path(args.store)
+    if not root.is_dir():
+        parser.exit(2, f"python -m ffrepro.store: no store at {root} (--store or FFREPRO_STORE)\n")
+    if args.command == "du":
+        du(root)
+    elif args.command == "verify":
+        return 1 if verify(root) else 0
+    else:
+        gc(root, args.older_than, args.dry_run)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -31,15 +31,12 @@ Design choices:
 
 from __future__ import annotations
 
-import math
-import time
-
 import numpy as np
 
 from ffrepro.agents.dynamics_model import ADAM_EPS, BETA1, BETA2, DynamicsModels, as_int_array
 from ffrepro.kernels import model as kernel
 
-__all__ = ["benchmark_retraining", "fit"]
+__all__ = ["fit"]
 
 BLOCK = 80  # networks trained side by side (their state stays in the L1/L2 cache)
 
@@ -96,19 +93,3 @@ def _fit_sorted(models: DynamicsModels, lanes, x, t, counts) -> None:
         BETA1, BETA2, k1, k2, BLOCK,
     )  # fmt: skip
     models.params[lanes] = params
-
-
-def benchmark_retraining(n_lanes: int = 200, n_samples: int = 1000, repeats: int = 1) -> float:
-    """Seconds per batched retraining round of ``n_lanes`` lanes (best of ``repeats``)."""
-    rng = np.random.default_rng(0)
-    models = DynamicsModels(n_lanes, np.arange(n_lanes))
-    u = rng.integers(-1, 2, size=(n_lanes, n_samples, 2))
-    slip = rng.integers(0, 4, size=(n_lanes, 1, 1))
-    d = u * (1 + slip)
-    counts = np.full(n_lanes, n_samples)
-    best = math.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fit(models, np.arange(n_lanes), u, d, counts)
-        best = min(best, time.perf_counter() - t0)
-    return best

@@ -30,7 +30,7 @@ class RuntimeResult:
 
     variants: list[str]
     episodes: kernel.Episodes  # each array reshaped to (V, T, n_episodes[, 2])
-    q: np.ndarray  # (V, T, S, 4) final Q-tables
+    q: np.ndarray | None  # (V, T, S, 4) final Q-tables (not stored unless store.keep_q_tables)
     cells: np.ndarray  # (V, T, 4) cells each action is predicted to move by the final models
     retraining_rounds: int
     loop_call_seconds: np.ndarray  # time in each call of the compiled loop (rounds + 1 calls)
@@ -41,21 +41,22 @@ class RuntimeResult:
     def loop_seconds(self) -> float:
         return float(self.loop_call_seconds.sum())
 
-    def to_arrays(self) -> dict[str, np.ndarray]:
+    def to_arrays(self, q_tables: bool = False) -> dict[str, np.ndarray]:
+        """The arrays the store keeps; the final Q-tables (no stage reads them) with
+        ``q_tables``."""
         return {
             "variants": np.array(self.variants),
             **{f"episodes.{k}": v for k, v in self.episodes._asdict().items()},
-            "q": self.q.astype(np.float32),
             "cells": self.cells,
             "timing": np.array([self.retraining_rounds, self.retraining_seconds]),
             "loop_call_seconds": self.loop_call_seconds,
-        }
+        } | ({"q": self.q} if q_tables else {})
 
     @classmethod
     def from_arrays(cls, arrays: dict[str, np.ndarray]) -> RuntimeResult:
         episodes = kernel.Episodes(*(arrays[f"episodes.{k}"] for k in kernel.Episodes._fields))
         rounds, fit_s = arrays["timing"]
-        return cls([str(v) for v in arrays["variants"]], episodes, arrays["q"], arrays["cells"],
+        return cls([str(v) for v in arrays["variants"]], episodes, arrays.get("q"), arrays["cells"],
                    int(rounds), arrays["loop_call_seconds"], float(fit_s))
 
 

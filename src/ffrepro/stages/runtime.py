@@ -30,7 +30,8 @@ def run(job: JobContext, pretrained: Pretrained) -> tuple[RuntimeResult, bool]:
                 on_round=lambda done: bar.update(done - bar.n),
             )  # fmt: skip
             bar.update(total - bar.n)
-        job.store.save("runtime", key, result.to_arrays(), {"variants": result.variants})
+        arrays = result.to_arrays(q_tables=job.cfg.store.keep_q_tables)
+        job.store.save("runtime", key, arrays, {"variants": result.variants})
         return result, False
 
 
