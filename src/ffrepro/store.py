@@ -58,7 +58,8 @@ def narrowest(value: np.ndarray) -> np.ndarray:
             if dtype().itemsize < value.itemsize and info.min <= low and high <= info.max:
                 return value.astype(dtype)
     if value.size and value.dtype == np.float64:
-        single = value.astype(np.float32)
+        with np.errstate(over="ignore"):  # (out of float32's range: not narrowed)
+            single = value.astype(np.float32)
         if np.array_equal(single.astype(np.float64).view(np.int64), value.view(np.int64)):
             return single
     return value
