@@ -64,7 +64,7 @@ class PretrainSettings:
 class Pretrained:
     """Per test: Q-table, model weights, visit counts, per-episode records, greedy outcome."""
 
-    q: np.ndarray  # (T, S, 4)
+    q: np.ndarray | None  # (T, S, 4); None: stored without (Fig. 8's extra forms)
     model_state: dict
     visits: np.ndarray  # (T, S)
     reward: np.ndarray  # (T, episodes)
@@ -84,23 +84,24 @@ class Pretrained:
     def models(self, model_cfg, tests) -> DynamicsModels:
         """The pretrained dynamics models of ``tests`` (test indices, repeats allowed)."""
         tests = np.asarray(tests)
-        n_tests = self.q.shape[0]
+        n_tests = self.visits.shape[0]
         models = DynamicsModels.from_config(np.zeros(len(tests), np.int64), model_cfg)
         models.load_state_dict({k: v[tests] if np.ndim(v) and len(v) == n_tests else v
                                 for k, v in self.model_state.items()})  # fmt: skip
         return models
 
-    def to_arrays(self) -> dict[str, np.ndarray]:
-        arrays = {k: getattr(self, k) for k in ARRAYS}
+    def to_arrays(self, q_table: bool = True) -> dict[str, np.ndarray]:
+        """The arrays the store keeps; without ``q_table`` all but the Q-tables."""
+        arrays = {k: getattr(self, k) for k in ARRAYS} | ({"q": self.q} if q_table else {})
         return arrays | {f"model.{k}": np.asarray(v) for k, v in self.model_state.items()}
 
     @classmethod
     def from_arrays(cls, arrays: dict[str, np.ndarray]) -> Pretrained:
         model = {k[6:]: v for k, v in arrays.items() if k.startswith("model.")}
-        return cls(**{k: arrays[k] for k in ARRAYS}, model_state=model)
+        return cls(**{k: arrays[k] for k in ARRAYS}, q=arrays.get("q"), model_state=model)
 
 
-ARRAYS = ("q", "visits", "reward", "steps", "outcome", "greedy_outcome", "loop_call_seconds")
+ARRAYS = ("visits", "reward", "steps", "outcome", "greedy_outcome", "loop_call_seconds")
 
 
 def nominal_samples(world: World, n: int, rng: np.random.Generator) -> tuple[np.ndarray, ...]:

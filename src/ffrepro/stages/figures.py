@@ -86,7 +86,9 @@ def run(
         for form in job.cfg.report.fig8_forms:
             if form not in forms:
                 start = time.perf_counter()
-                forms[form], cached = pretrain_stage.run(job, job.pretrain_settings(form))
+                forms[form], cached = pretrain_stage.run(
+                    job, job.pretrain_settings(form), q_table=False
+                )
                 seconds["fig8_pretrain_seconds"] += 0.0 if cached else time.perf_counter() - start
     pretraining = {form: Pretraining(result.visits.sum(axis=0), result.greedy_success)
                    for form, result in forms.items()}  # fmt: skip

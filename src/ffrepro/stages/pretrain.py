@@ -18,14 +18,17 @@ def damaged(job: JobContext, settings: PretrainSettings | None = None) -> bool:
     return job.store.damaged("pretrain", job.pretrain_key(settings or job.pretrain_settings()))
 
 
-def run(job: JobContext, settings: PretrainSettings | None = None) -> tuple[Pretrained, bool]:
+def run(
+    job: JobContext, settings: PretrainSettings | None = None, q_table: bool = True
+) -> tuple[Pretrained, bool]:
     """The pretrained tables of ``job`` (or of other ``settings`` on the same lake); the flag
-    says whether they came from the cache."""
+    says whether they came from the cache. Without ``q_table`` (Fig. 8's extra forms: only
+    their visits and greedy success are read) the Q-tables are neither needed nor stored."""
     settings = settings or job.pretrain_settings()
     key = job.pretrain_key(settings)
     with job.store.locked("pretrain", key):
         stored = load(job, settings)
-        if stored is not None:
+        if stored is not None and (stored.q is not None or not q_table):
             return stored, True
         total = len(job.test_seeds) * settings.episodes
         with progress(total, "pretrain episodes", disable=job.quiet) as bar:
@@ -34,5 +37,6 @@ def run(job: JobContext, settings: PretrainSettings | None = None) -> tuple[Pret
                 on_chunk=lambda done: bar.update(done - bar.n),
             )  # fmt: skip
             bar.update(total - bar.n)
-        job.store.save("pretrain", key, result.to_arrays(), {"settings": settings.__dict__})
+        arrays = result.to_arrays(q_table)
+        job.store.save("pretrain", key, arrays, {"settings": settings.__dict__})
         return result, False
