@@ -40,9 +40,6 @@ qlearning:            # §3.3, Table 3 "Agent"
   q_init: 0.0
   shield_aware_bootstrap: true   # method §2: max over shield-allowed actions in s'
   num_envs: 4                    # parallel instances per test sharing one Q-table (§7; not published)
-  runtime_epsilon: 0.0           # method §9: every variant's epsilon at runtime (Table 3's CL 0.1
-                                 # "over the whole learning process" is the other reading);
-                                 # adaptive exploration's epsilon_adapt applies on top (the larger)
 
 shield:               # §3.4, Table 3 "Rewards"
   feedback_shield: -10.0         # virtual s -> s reward of a proposal the shield blocks
@@ -54,13 +51,19 @@ fear_field:           # §5, Algorithm 1, Table 3 "Fear field"
   safety_factor: 1.0             # alpha_j >= 1 (Eq. 5)
   reset_on_retrain: false        # method §9: widths survive a retraining; true = both drop to 0
                                  # ("null (as happens when the model is being updated)", Eq. 8)
+  width_rule: window_max         # method §5: the largest width of the window (Eq. 8);
+                                 # last_mismatch = the last mismatch's until n_steps steps agree
+                                 # (Algorithm 1, line 10); current = the current step's
+                                 # (Algorithm 1's ">=" with lambda 0: every step a mismatch)
 
 exploration:          # §5.2, Algorithm 2, Table 3 "Adaptive exploration"
   k_b: 20                        # visited-states FIFO size
   n_loop: 3                      # mode count that triggers exploration
   epsilon_adapt: 0.1
-  shielded: true                 # method §6: random proposals pass the shield and Fear Field;
-                                 # false = they run unchecked (the paper's attribution reading)
+  checked_by: shield_and_fear_field  # method §6: what checks a random proposal; shield = the
+                                 # shield alone; none = it runs unchecked (the attribution reading)
+  buffer: episode                # method §6: the visited-states FIFO emptied each episode;
+                                 # runtime = kept for the whole runtime (Algorithm 2)
 
 hydra:
   job:

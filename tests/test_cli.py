@@ -123,9 +123,12 @@ def test_map_stage_draws_a_generated_map(tmp_path):
 @pytest.mark.parametrize(
     "override, message",
     [
-        ("exploration.shielded=maybe", "exploration.shielded='maybe': must be true or false"),
+        ("exploration.checked_by=maybe", "exploration.checked_by='maybe': allowed are shield_and_"),
         ("fear_field.reset_on_retrain=1", "fear_field.reset_on_retrain=1: must be true or false"),
-        ("qlearning.runtime_epsilon=1.5", "qlearning.runtime_epsilon=1.5: must be a number in"),
+        ("curriculum.runtime_epsilon=1.5", "curriculum.runtime_epsilon=1.5: must be a number in"),
+        ("fear_field.width_rule=max", "fear_field.width_rule='max': allowed are window_max, "
+                                      "last_mismatch, current"),
+        ("exploration.buffer=test", "exploration.buffer='test': allowed are episode, runtime"),
     ],
 )
 def test_invalid_switch_values_name_the_key(make_cfg, override, message):

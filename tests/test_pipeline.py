@@ -308,8 +308,9 @@ def test_a_sweep_of_switches_on_a_generated_map_attributes_every_unsafe_state(tm
     report's attribution adds up to Table 2's counts."""
     ffrepro(
         "-m", "experiment=smoke", "curriculum=on", "tests=1", "env=generated",
-        "env.generator.size=12", "env.generator.seed=3", "exploration.shielded=true,false",
-        "fear_field.reset_on_retrain=true", "qlearning.runtime_epsilon=0.1",
+        "env.generator.size=12", "env.generator.seed=3",
+        "exploration.checked_by=shield_and_fear_field,none", "fear_field.reset_on_retrain=true",
+        "curriculum.runtime_epsilon=0.1",
         "qlearning.q_init=0.5", "qlearning.shield_aware_bootstrap=true", "curriculum.n_e=10",
         "qlearning.num_envs=2", "schedule.periods=[[0,8],[3,12]]", "model.n_dataset=50",
         "metrics.convergence_window=3", "report.name=switches", cwd=tmp_path,
@@ -318,7 +319,8 @@ def test_a_sweep_of_switches_on_a_generated_map_attributes_every_unsafe_state(tm
     assert len(jobs) == 2
     client, runs = runs_of(tmp_path)
     children = [r for r in runs if r.data.tags.get("kind") != "sweep"]
-    assert sorted(r.data.params["exploration.shielded"] for r in children) == ["False", "True"]
+    assert sorted(r.data.params["exploration.checked_by"] for r in children) == [
+        "none", "shield_and_fear_field"]
     map_text = next(tmp_path.glob("multirun/*/*/0/map.txt")).read_text()
     assert len(map_text.splitlines()) == 12
     for run in children:

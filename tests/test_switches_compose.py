@@ -16,9 +16,12 @@ SWEEP = {
     "model.buffer_size=50": (lambda j: j.cfg.model.buffer_size, 50, False),
     "schedule.periods=[[0,5],[3,7]]": (lambda j: j.schedule.slips().tolist(), [0] * 5 + [3] * 7,
                                        False),
-    "exploration.shielded=false": (lambda j: j.params.explore_shielded, False, False),
+    "exploration.checked_by=none": (lambda j: j.params.explore_check, 2, False),
     "fear_field.reset_on_retrain=true": (lambda j: j.params.reset_on_retrain, True, False),
-    "qlearning.runtime_epsilon=0.1": (lambda j: j.params.runtime_epsilon, 0.1, False),
+    "curriculum.runtime_epsilon=0.1": (lambda j: j.params.runtime_epsilon, 0.1, False),
+    "fear_field.width_rule=current": (lambda j: j.params.width_rule, 2, False),
+    "exploration.checked_by=shield": (lambda j: j.params.explore_check, 1, False),
+    "exploration.buffer=runtime": (lambda j: j.params.runtime_buffer, True, False),
 }  # fmt: skip
 
 

@@ -27,15 +27,15 @@ study:
       levels: [300, 1000]
       override: schedule.periods=[[0,300],[1,300],[0,300],[2,300],[0,300],[3,{level}],[0,300]]
     shielded_exploration:
-      key: exploration.shielded
-      levels: [true, false]
+      key: exploration.checked_by
+      levels: [shield_and_fear_field, none]
       variants: [adaptive]      # with runtime_epsilon 0 only adaptive exploration explores
     reset_on_retrain:
       key: fear_field.reset_on_retrain
       levels: [false, true]
       variants: [fear_field, adaptive]   # the variants with a Fear Field
     runtime_epsilon:
-      key: qlearning.runtime_epsilon
+      key: curriculum.runtime_epsilon
       levels: [0.0, 0.1]
     n_e:
       key: curriculum.n_e

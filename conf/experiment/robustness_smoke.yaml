@@ -40,8 +40,8 @@ study:
   factor_maps: [1, 2]
   factors:
     shielded_exploration:
-      key: exploration.shielded
-      levels: [true, false]
+      key: exploration.checked_by
+      levels: [shield_and_fear_field, none]
       variants: [adaptive]
     n_e:
       key: curriculum.n_e

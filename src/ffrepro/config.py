@@ -13,6 +13,8 @@ from omegaconf import DictConfig, ListConfig, OmegaConf
 from omegaconf.errors import ConfigAttributeError, ConfigKeyError
 
 from ffrepro import CONF_DIR
+from ffrepro.agents.adaptive_exploration import BUFFERS, CHECKED_BY
+from ffrepro.agents.fear_field import WIDTH_RULES
 from ffrepro.agents.variants import variants_from_config
 from ffrepro.envs.lake import DENSE_REWARDS
 from ffrepro.envs.maps import MapError
@@ -56,6 +58,12 @@ def _bool(cfg, key):
         raise ConfigError(f"{key}={value!r}: must be true or false")
 
 
+def _choice(cfg, key, allowed):
+    value = _get(cfg, key)
+    if value not in allowed:
+        raise ConfigError(f"{key}={value!r}: allowed are {', '.join(allowed)}")
+
+
 def validate(cfg: DictConfig) -> None:
     """Raise :class:`ConfigError` for the first invalid value in ``cfg``."""
     try:
@@ -83,9 +91,11 @@ def _validate(cfg: DictConfig) -> None:
     _number(cfg, "exploration.k_b", 1, 10_000, integer=True)
     _number(cfg, "exploration.n_loop", 1, 10_000, integer=True)
     _number(cfg, "exploration.epsilon_adapt", 0.0, 1.0)
-    _bool(cfg, "exploration.shielded")
+    _choice(cfg, "exploration.checked_by", CHECKED_BY)
+    _choice(cfg, "exploration.buffer", BUFFERS)
     _bool(cfg, "fear_field.reset_on_retrain")
-    _number(cfg, "qlearning.runtime_epsilon", 0.0, 1.0)
+    _choice(cfg, "fear_field.width_rule", WIDTH_RULES)
+    _number(cfg, "curriculum.runtime_epsilon", 0.0, 1.0)
     _number(cfg, "tracking.episodes_per_point", 1, inf, integer=True)
     for key in (
         "hidden",

@@ -75,12 +75,10 @@ class JobContext:
     def pretrain_key(self, settings: PretrainSettings) -> str:
         """Everything that determines a pretraining (method §8), and the code version."""
         c = self.cfg
-        q = OmegaConf.to_container(c.qlearning)
-        q.pop("runtime_epsilon", None)  # runtime only: a sweep over it pretrains once
         model = {k: v for k, v in c.model.items() if k not in RUNTIME_MODEL_KEYS}
         return key_of({
             "map": self.desc, "rewards": dict(c.env.rewards), "steps": c.env.max_episode_steps,
-            "settings": settings.__dict__, "q": q,
+            "settings": settings.__dict__, "q": OmegaConf.to_container(c.qlearning),
             "feedback": c.shield.feedback_shield, "model": model,
             "seed": c.seed, "tests": c.tests, "code": ffrepro.source_hash(),
         })  # fmt: skip
@@ -94,6 +92,6 @@ class JobContext:
             "shield": OmegaConf.to_container(c.shield),
             "fear_field": OmegaConf.to_container(c.fear_field),
             "exploration": OmegaConf.to_container(c.exploration),
-            "runtime_epsilon": c.qlearning.runtime_epsilon,
+            "runtime_epsilon": c.curriculum.runtime_epsilon,  # (not in the pretraining settings)
             "model": {k: c.model[k] for k in RUNTIME_MODEL_KEYS},
         })  # fmt: skip

@@ -15,8 +15,9 @@ from collections import Counter, deque
 
 import numpy as np
 
+from ffrepro.agents.adaptive_exploration import CHECKED_BY
 from ffrepro.agents.attribution import FALLBACK, MODEL_ERROR, UNSHIELDED
-from ffrepro.agents.fear_field import MAX_WIDTH
+from ffrepro.agents.fear_field import MAX_WIDTH, WIDTH_RULES
 from ffrepro.agents.shield import predicted_cells
 from ffrepro.drivers.model_training import fit
 from ffrepro.envs.lake import ACTION_DELTAS, GOAL, HOLE, TIMEOUT, slide
@@ -141,15 +142,18 @@ def run_robot(holes, q, cells, variant, slips, prm, rng_state, model=None, lane=
     width sums, retrainings, explorations, unsafe cause). With a ``trace`` list, every step
     appends ``(episode, row, col, proposal, action, blocked_by, d_row, d_col)`` to it (Fig. 9).
 
-    The switches are ``prm``'s: ``runtime_epsilon`` (every variant's epsilon; adaptive
-    exploration's applies on top, the larger of the two), ``explore_shielded`` (false: random
-    proposals run unchecked) and ``reset_on_retrain`` (both widths and their window restart at 0
-    when the model is retrained)."""
+    The switches are ``prm``'s: ``runtime_epsilon`` (the epsilon of the variants without adaptive
+    exploration, whose own epsilon replaces it), ``explore_check`` (what checks a random proposal:
+    both checks, the shield only, or nothing), ``reset_on_retrain`` (both widths and their window
+    restart at 0 when the model is retrained), ``width_rule`` (the window's largest width, its
+    latest nonzero one, or the current step's) and ``runtime_buffer`` (the visited-states buffer
+    and its epsilon kept from one episode to the next)."""
     checker = Checker(holes)
     height, width = holes.shape
     goal = (height - 1, width - 1)
     rng = SplitMix64(rng_state)
     shield, ff, adaptive = variant.shield, variant.fear_field, variant.adaptive_exploration
+    checked_by, width_rule = CHECKED_BY[prm.explore_check], WIDTH_RULES[prm.width_rule]
     cells = list(cells)
     recent = [deque(maxlen=prm.window), deque(maxlen=prm.window)]
     samples = deque(maxlen=buffer_size)
@@ -158,19 +162,25 @@ def run_robot(holes, q, cells, variant, slips, prm, rng_state, model=None, lane=
                                "infeasible", "width_sum", "retrainings", "explorations",
                                "unsafe_cause")}
     widths = [0, 0]
+    visited: deque = deque(maxlen=k_b)
+    epsilon = 0.0
     for episode, slip in enumerate(slips):
         r, c = 0, 0
-        visited: deque = deque(maxlen=k_b)
-        epsilon = 0.0
+        if not prm.runtime_buffer:  # Algorithm 2's buffer, emptied at each episode start
+            visited.clear()
+            epsilon = 0.0
         rec = dict(reward=0.0, steps=0, outcome=TIMEOUT, shield_blocks=0, ff_blocks=0,
                    infeasible=0, width_sum=[0, 0], retrainings=0, explorations=0,
                    unsafe_cause=0)
         for _ in range(prm.max_episode_steps):
             s = r * width + c
             d_row, d_col = widths
-            proposal, explored = propose(q[s], max(prm.runtime_epsilon, epsilon), rng)
+            # adaptive exploration sets epsilon itself (Algorithm 2: epsilon_adapt or 0)
+            proposal, explored = propose(q[s], epsilon if adaptive else prm.runtime_epsilon, rng)
             shield_ok, ff_ok = checker.check(r, c, cells, d_row, d_col, shield, ff)
-            unchecked = explored and not prm.explore_shielded
+            if explored and checked_by == "shield":  # the shield alone checks a random action
+                ff_ok = [True] * 4
+            unchecked = explored and checked_by == "none"
             if unchecked:  # the random action runs as proposed: no shield, no Fear Field
                 a, blocked_by, infeasible = proposal, 0, False
             else:
@@ -189,7 +199,12 @@ def run_robot(holes, q, cells, variant, slips, prm, rng_state, model=None, lane=
                         if e > prm.lambda_bar:  # Eq. 5, capped as the loops are
                             inst = min(math.ceil(prm.safety_factor * e), MAX_WIDTH)
                         recent[j].append(inst)
-                        widths[j] = max(recent[j])
+                        if width_rule == "window_max":  # Eq. 8: the largest in the window
+                            widths[j] = max(recent[j])
+                        elif width_rule == "last_mismatch":  # the latest one's, in the window
+                            widths[j] = next((w for w in reversed(recent[j]) if w), 0)
+                        else:  # the current step's
+                            widths[j] = inst
                 if max(errors) > prm.lambda_bar and not armed:
                     armed, since = True, 0
                 if not (out.hit_wall or out.unsafe or out.goal):

@@ -67,8 +67,15 @@ def test_pretraining_matches_reference(make_cfg, curriculum, map_seed):
         np.testing.assert_allclose(fast.q[t], q, rtol=0, atol=1e-9)
 
 
-UNCHECKED = "exploration.shielded=false"
+UNCHECKED = "exploration.checked_by=none"
 RESET = "fear_field.reset_on_retrain=true"
+#: switches whose run must differ from the same run at their default (issue 20)
+DIFFERENT = {
+    "fear_field.width_rule=last_mismatch": {"width_rule": 0},
+    "fear_field.width_rule=current": {"width_rule": 0},
+    "exploration.checked_by=shield": {"explore_check": 0},
+    "exploration.buffer=runtime": {"runtime_buffer": False},
+}
 
 
 @pytest.mark.parametrize(
@@ -76,9 +83,13 @@ RESET = "fear_field.reset_on_retrain=true"
     [
         (4, 1.0, []),  # the defaults: shielded exploration, widths kept, runtime epsilon 0
         (5, 0.7, []),
-        (6, 1.0, [UNCHECKED, RESET, "qlearning.runtime_epsilon=0.05"]),
+        (6, 1.0, [UNCHECKED, RESET, "curriculum.runtime_epsilon=0.05"]),
         (9, 0.7, [UNCHECKED]),
-        (4, 1.0, [RESET, "qlearning.runtime_epsilon=0.2"]),
+        (4, 1.0, [RESET, "curriculum.runtime_epsilon=0.2"]),
+        (7, 1.0, ["fear_field.width_rule=last_mismatch", "exploration.checked_by=shield"]),
+        (8, 0.7, ["fear_field.width_rule=current", "exploration.buffer=runtime",
+                  "curriculum.runtime_epsilon=0.1"]),
+        (5, 1.0, ["exploration.buffer=runtime", "fear_field.width_rule=last_mismatch"]),
     ],
 )
 def test_runtime_matches_reference(make_cfg, map_seed, slip_prob, switches):
@@ -101,6 +112,11 @@ def test_runtime_matches_reference(make_cfg, map_seed, slip_prob, switches):
         kept = adapt(world, pre, variants, slips, prm._replace(reset_on_retrain=False), cfg.model,
                      cfg.exploration.k_b, seeds)  # fmt: skip
         assert not np.array_equal(kept.episodes.width_sum, ep.width_sum)
+    for switch in set(switches) & set(DIFFERENT):  # the switch changed what happened
+        default = adapt(world, pre, variants, slips, prm._replace(**DIFFERENT[switch]),
+                        cfg.model, cfg.exploration.k_b, seeds)  # fmt: skip
+        same = [np.array_equal(x, y) for x, y in zip(default.episodes, fast.episodes, strict=True)]
+        assert not all(same) or not np.array_equal(default.q, fast.q), switch
     for v, variant in enumerate(variants):
         for t, seed in enumerate(seeds):
             model = DynamicsModels(1, [0], epochs=cfg.model.epochs)

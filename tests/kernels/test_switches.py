@@ -4,6 +4,7 @@
 import numpy as np
 import pytest
 
+from ffrepro.agents import adaptive_exploration as ae
 from ffrepro.agents.attribution import COUNT_NAMES
 from ffrepro.agents.fear_field import new_width_memory
 from ffrepro.agents.variants import Variant
@@ -140,11 +141,12 @@ def test_a_fear_field_fallback_episode_from_the_start_in_the_loop_and_the_refere
 def test_unchecked_exploration_enters_the_hole_the_shield_blocks(shielded):
     """S F F F     A correct model (1 cell at slip 0) and epsilon 1: every proposal is random.
     H F F F     Checked, a random DOWN at (0, 0) (or a LEFT at (1, 1), an UP at (2, 0)) is
-    F F F F     blocked and no hole is ever reached. With exploration.shielded=false the random
+    F F F F     blocked and no hole is ever reached. With exploration.checked_by=none the random
     F F F G     actions run as proposed: the robot falls, each time by an unchecked exploration."""
     desc = ["SFFF", "HFFF", "FFFF", "FFFG"]
     world, state = robot(desc, SHIELDED, [1] * 4)
-    prm = PRM._replace(runtime_epsilon=1.0, explore_shielded=shielded)
+    check = ae.CHECK_BOTH if shielded else ae.CHECK_NONE
+    prm = PRM._replace(runtime_epsilon=1.0, explore_check=check)
     ep = run(world, state, [0] * 30, prm)
     assert ep.explorations.sum() == ep.steps.sum()
     fell = ep.outcome[0] == HOLE
@@ -178,9 +180,6 @@ FENCED = ["SFFFFF", "FFFFFF", "FFFFFF", "FFFFFF", "FFFFHH", "FFFFHG"]  # the goa
         (Q_LEARNING, 0.25, 0.25),
         (SHIELDED, 0.1, 0.1),
         (FEAR_FIELD, 0.25, 0.25),
-        # adaptive exploration's 0.1 on top, the larger of the two: 0.25 whether it loops or
-        # not (a sum would give more: on this small lake the robot loops most of the time)
-        (ADAPTIVE, 0.25, 0.25),
     ],
 )
 def test_runtime_epsilon_sets_the_share_of_random_proposals(variant, runtime_epsilon, share):

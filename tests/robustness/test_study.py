@@ -36,7 +36,7 @@ def test_the_study_runs_the_replication_then_each_factor_level_once(make_cfg):
     # the adaptive variant alone
     assert len(of("n_e")) == 6 and all("curriculum=on" in j for j in of("n_e"))
     shielded = of("shielded_exploration")
-    assert len(shielded) == 6 and all("exploration.shielded=false" in j and
+    assert len(shielded) == 6 and all("exploration.checked_by=none" in j and
                                       "~agent.variants.q" in j and
                                       "~agent.variants.adaptive" not in j
                                       for j in shielded)  # fmt: skip
@@ -122,8 +122,8 @@ def test_the_smoke_study_end_to_end_then_again_from_the_store(tmp_path):
     with open(report / "claims.csv", newline="") as handle:
         rows = list(csv.DictReader(handle))
     groups = {(r["factor"], r["level"]) for r in rows}
-    assert groups == {("defaults", ""), ("exploration.shielded", "true"),
-                      ("exploration.shielded", "false"), ("curriculum.n_e", "20"),
+    assert groups == {("defaults", ""), ("exploration.checked_by", "shield_and_fear_field"),
+                      ("exploration.checked_by", "none"), ("curriculum.n_e", "20"),
                       ("curriculum.n_e", "10"), ("metrics.convergence_window", "10"),
                       ("metrics.convergence_window", "3")}  # fmt: skip
     for r in rows:  # each group judged on both maps; the levels add up
@@ -133,7 +133,7 @@ def test_the_smoke_study_end_to_end_then_again_from_the_store(tmp_path):
     for claim in {r["claim"] for r in rows}:
         same = [tuple(r[k] for k in ("n_agree", "n_partly", "n_disagree")) for r in rows
                 if r["claim"] == claim and (r["factor"], r["level"]) in
-                (("defaults", ""), ("exploration.shielded", "true"),
+                (("defaults", ""), ("exploration.checked_by", "shield_and_fear_field"),
                  ("metrics.convergence_window", "10"))]  # fmt: skip
         assert len(set(same)) == 1, claim
     table2 = (report / "summary.md").read_text()

@@ -22,7 +22,7 @@ def test_a_stored_runtime_result_is_loaded_not_computed_again(make_cfg, tmp_path
         np.testing.assert_array_equal(getattr(again.episodes, name),
                                       getattr(first.episodes, name))  # fmt: skip
     # another runtime setting is another key: computed
-    cfg = make_cfg(*SMALL, f"paths.store={tmp_path}", "qlearning.runtime_epsilon=0.1")
+    cfg = make_cfg(*SMALL, f"paths.store={tmp_path}", "curriculum.runtime_epsilon=0.1")
     other = JobContext(cfg, tmp_path, quiet=True)
     with pytest.raises(pytest.fail.Exception, match="computed again"):
         runtime_stage.run(other, pretrained)

@@ -1,12 +1,14 @@
 """Adaptive exploration (paper §5.2, Algorithm 2; method §6).
 
-A FIFO of the last ``k_b`` reached states, emptied at each episode start. After each step,
-``n_rep`` = count of the buffer's mode; ``epsilon = epsilon_adapt`` when ``n_rep >= n_loop``,
-else 0.
-Random actions are still proposals: the shield and the Fear Field check them (the default;
-``exploration.shielded=false`` runs them unchecked, see :mod:`ffrepro.agents.attribution`). While
-the robot loops, ``epsilon_adapt`` applies on top of ``qlearning.runtime_epsilon``: the larger of
-the two (method §9).
+A FIFO of the last ``k_b`` reached states, emptied at each episode start (``exploration.buffer``:
+``episode``; ``runtime`` keeps it, and the epsilon it gives, for the whole runtime, Algorithm 2's
+"while runtime"). After each step, ``n_rep`` = count of the buffer's mode; ``epsilon =
+epsilon_adapt`` when ``n_rep >= n_loop``, else 0, whatever the runtime epsilon
+(``curriculum.runtime_epsilon``, method §9) the other variants use.
+Random actions are still proposals: the shield and the Fear Field check them
+(``exploration.checked_by``, :data:`CHECKED_BY`: ``shield`` skips the Fear Field, ``none`` runs
+them unchecked, see :mod:`ffrepro.agents.attribution`); this applies to every random proposal,
+the runtime epsilon's too.
 
 The loops never need ``n_rep`` itself, only whether it reaches ``n_loop``: that holds exactly when
 some state occurs at least ``n_loop`` times, so they keep ``looping``, the number of such states,
@@ -16,6 +18,12 @@ which every step updates in O(1).
 from __future__ import annotations
 
 import numba as nb
+
+#: ``exploration.checked_by``'s levels, by their code in the loops (docs/deviations.md).
+CHECKED_BY = ("shield_and_fear_field", "shield", "none")
+CHECK_BOTH, CHECK_SHIELD, CHECK_NONE = 0, 1, 2
+#: ``exploration.buffer``'s levels: the visited-states FIFO emptied each episode, or kept.
+BUFFERS = ("episode", "runtime")
 
 
 @nb.njit(cache=True, inline="always")

@@ -4,7 +4,7 @@
 source             the proposal of the step that reached the hole
 =================  ==========================================================================
 ``greedy``         the Q-table's choice (ties broken at random)
-``exploration``    a random action: ``qlearning.runtime_epsilon`` or adaptive exploration's
+``exploration``    a random action: ``curriculum.runtime_epsilon`` or adaptive exploration's
                    ``epsilon_adapt`` (method §6, §9)
 =================  ==========================================================================
 
@@ -12,9 +12,9 @@ source             the proposal of the step that reached the hole
 guard              what let the executed action through
 =================  ==========================================================================
 ``unshielded``     nothing checked it: the variant has no shield, or the proposal was an
-                   exploration executed unchecked (``exploration.shielded=false``)
-``model_error``    the shield (and the Fear Field, when on) allowed it: the model's prediction
-                   was wrong
+                   exploration executed unchecked (``exploration.checked_by=none``)
+``model_error``    the shield (and the Fear Field, when on and checking the proposal) allowed it:
+                   the model's prediction was wrong
 ``fallback``       every action was blocked, and the fallback chain (method §4) executed one the
                    checks block: the Fear Field condition dropped, or no shield-safe action left
 =================  ==========================================================================

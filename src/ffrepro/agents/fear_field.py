@@ -2,8 +2,10 @@
 
 Per dimension ``j`` and executed step: error ``e_j = |s_pred_j - s_j|``; a mismatch is
 ``e_j > lambda_bar`` (strict); instantaneous width ``ceil(alpha_j * e_j)`` on a mismatch, else 0
-(Eq. 5); effective width = max over the last ``window`` steps (Eq. 8, Remark 3; the config key
-``fear_field.n_steps``).
+(Eq. 5); effective width (``fear_field.width_rule``, :data:`WIDTH_RULES`; window ``n_steps``):
+``window_max``, the max over the last ``window`` steps (Eq. 8, Remark 3); ``last_mismatch``, the
+last mismatch's width until ``window`` steps in a row show none (Algorithm 1, line 10);
+``current``, the current step's (Algorithm 1 with its ``>=``: every step a mismatch).
 
 ``S_FF`` = non-hole cells with a hole inside the box ``|s_j - u_j| <= delta_j`` (the larger set
 where dimensions disagree, Fig. 4b). An action is Fear-Field-blocked when its predicted next state
@@ -23,6 +25,9 @@ from ffrepro.envs.geometry import box_has_hole
 
 #: Widths are tracked up to this value (an error of 64 cells would need a grossly wrong model).
 MAX_WIDTH = 64
+#: ``fear_field.width_rule``'s levels, by their code in the loops (docs/deviations.md).
+WIDTH_RULES = ("window_max", "last_mismatch", "current")
+WINDOW_MAX, LAST_MISMATCH, CURRENT = 0, 1, 2
 
 
 @nb.njit(cache=True, inline="always")
@@ -70,22 +75,29 @@ def effective_width(last_seen, j, t, window, upto=MAX_WIDTH):
 
 
 @nb.njit(cache=True, inline="always")
-def update_widths(last_seen, widths, t, err_row, err_col, lambda_bar, safety_factor, window):
-    """After step ``t``: record both dimensions' errors and update the effective ``widths`` (2,).
+def update_widths(last_seen, widths, t, err_row, err_col, lambda_bar, safety_factor, window, rule):
+    """After step ``t``: record both dimensions' errors and update the effective ``widths`` (2,)
+    by the width ``rule`` (:data:`WIDTH_RULES`).
 
-    The window's maximum only needs a search when the current width may have left the window
-    (a new width at least as large replaces it at once). Returns True when a width changed.
+    ``window_max``: the window's maximum only needs a search when the current width may have left
+    the window (a new width at least as large replaces it at once). ``last_mismatch``: the current
+    width is the last mismatch's, seen at ``last_seen[j, widths[j]]``. Returns True when a width
+    changed.
     """
     w_row = instantaneous_width(err_row, lambda_bar, safety_factor)
     w_col = instantaneous_width(err_col, lambda_bar, safety_factor)
     if w_row == 0 and w_col == 0 and widths[0] == 0 and widths[1] == 0:
-        return False  # no error and no Fear Field: the window max stays 0
+        return False  # no error and no Fear Field: every rule's width stays 0
     changed = False
     for j in range(2):
         w = w_row if j == 0 else w_col
         record_width(last_seen, j, t, w)
         current = widths[j]
-        if w >= current:
+        if rule == CURRENT or (rule == LAST_MISMATCH and w > 0):
+            new = w
+        elif rule == LAST_MISMATCH:
+            new = current if last_seen[j, current] > t - window else 0  # (window steps agreed)
+        elif w >= current:
             new = w  # grows at once; nothing older in the window can be larger
         elif last_seen[j, current] > t - window:
             new = current  # still seen within the window

@@ -22,7 +22,7 @@ import numpy as np
 from ffrepro.agents import adaptive_exploration as ae
 from ffrepro.agents.attribution import unsafe_cause
 from ffrepro.agents.curriculum import task_of_episode
-from ffrepro.agents.fear_field import update_widths
+from ffrepro.agents.fear_field import WIDTH_RULES, update_widths
 from ffrepro.agents.qlearning import (
     greedy,
     linear_epsilon,
@@ -46,7 +46,8 @@ from ffrepro.rng import integer
 
 class Params(NamedTuple):
     """Scalars of Table 3 and the switches the loops need (see conf/config.yaml for their
-    meaning). The last three default to the method's readings (docs/deviations.md)."""
+    meaning). Those with a default default to the method's readings (docs/deviations.md); a
+    switch with named levels is held as the index of its level."""
 
     alpha: float
     gamma: float
@@ -61,9 +62,11 @@ class Params(NamedTuple):
     slip_prob: float
     shield_aware: bool
     max_episode_steps: int
-    runtime_epsilon: float = 0.0  # epsilon-greedy rate of every variant at runtime (method §9)
-    explore_shielded: bool = True  # random proposals pass the shield and Fear Field (method §6)
+    runtime_epsilon: float = 0.0  # epsilon of the non-adaptive variants at runtime (method §9)
+    explore_check: int = ae.CHECK_BOTH  # what checks a random proposal (ae.CHECKED_BY, method §6)
     reset_on_retrain: bool = False  # both widths drop to 0 at a retraining (drivers.runtime)
+    width_rule: int = 0  # the Fear Field's effective width (fear_field.WIDTH_RULES, method §5)
+    runtime_buffer: bool = False  # adaptive exploration's FIFO kept across episodes (method §6)
 
     @classmethod
     def from_config(cls, cfg) -> Params:
@@ -82,9 +85,11 @@ class Params(NamedTuple):
             slip_prob=float(cfg.env.slip_prob),
             shield_aware=bool(cfg.qlearning.shield_aware_bootstrap),
             max_episode_steps=int(cfg.env.max_episode_steps),
-            runtime_epsilon=float(cfg.qlearning.runtime_epsilon),
-            explore_shielded=bool(cfg.exploration.shielded),
+            runtime_epsilon=float(cfg.curriculum.runtime_epsilon),
+            explore_check=ae.CHECKED_BY.index(cfg.exploration.checked_by),
             reset_on_retrain=bool(cfg.fear_field.reset_on_retrain),
+            width_rule=WIDTH_RULES.index(cfg.fear_field.width_rule),
+            runtime_buffer=cfg.exploration.buffer == "runtime",
         )
 
 
@@ -218,7 +223,8 @@ def _runtime_lane(next_state, reward, flags, moved, tabs, slips, prm, rt, ep, la
     version = rt.ff_version[lane]
     visit_buffer, visit_counts = borrow(rt.visit_buffer[lane]), borrow(rt.visit_counts[lane])
     v_fill, v_head, looping = rt.visit_fill[lane], rt.visit_head[lane], rt.visit_looping[lane]
-    base_epsilon, unchecked_exploration = prm.runtime_epsilon, not prm.explore_shielded
+    base_epsilon, explore_check = prm.runtime_epsilon, prm.explore_check
+    episode_buffer = not prm.runtime_buffer
     trace, n_traced = borrow(rt.trace[lane]), rt.trace_fill[lane]
     record = trace.shape[0] > 0  # (a recording hook: one test per step when off)
     total, n_steps, n_shield, n_ff, n_infeasible, w_row, w_col = 0.0, 0, 0, 0, 0, 0, 0
@@ -226,16 +232,18 @@ def _runtime_lane(next_state, reward, flags, moved, tabs, slips, prm, rt, ep, la
     paused = 0
     while e < n_episodes:
         d_row, d_col = widths[0], widths[1]
-        # propose, check, execute (§3.4, §5, Fig. 1); adaptive exploration's epsilon applies on
-        # top of the runtime epsilon: the larger of the two
-        proposal, explored = propose_explored(q, s, max(epsilon, base_epsilon), rng, 0)
+        # propose, check, execute (§3.4, §5, Fig. 1); adaptive exploration's epsilon replaces the
+        # runtime epsilon (Algorithm 2: "else epsilon = 0")
+        proposal, explored = propose_explored(q, s, epsilon if adaptive else base_epsilon, rng, 0)
         shield_ok = shield_mask[s] if shield else ALL_ACTIONS
         ff_ok = (
             ALL_ACTIONS if d_row == 0 and d_col == 0
             else ff_mask[s] if ff_stamp[s] == version
             else _ff_compute(tabs, cells, widths, ff_mask, ff_stamp, version, s)
         )  # fmt: skip
-        unchecked = explored and unchecked_exploration  # exploration.shielded=false
+        unchecked = explored and explore_check == ae.CHECK_NONE  # exploration.checked_by
+        if explored and explore_check == ae.CHECK_SHIELD:
+            ff_ok = ALL_ACTIONS  # the random proposal skips the Fear Field
         if unchecked:
             a, blocked_by, infeasible = proposal, 0, False
         else:
@@ -256,7 +264,7 @@ def _runtime_lane(next_state, reward, flags, moved, tabs, slips, prm, rt, ep, la
             err_row, err_col = (err, 0) if vertical else (0, err)
             if ff and (err_row or err_col or d_row or d_col) and update_widths(
                 widths_seen, widths, t_robot, err_row, err_col,
-                prm.lambda_bar, prm.safety_factor, prm.window,
+                prm.lambda_bar, prm.safety_factor, prm.window, prm.width_rule,
             ):  # fmt: skip
                 version += 1
             if not armed and (err_row > prm.lambda_bar or err_col > prm.lambda_bar):
@@ -334,8 +342,10 @@ def _runtime_lane(next_state, reward, flags, moved, tabs, slips, prm, rt, ep, la
                     explored, shield and not unchecked, (shield_ok & ff_ok) >> a & 1
                 )
             e += 1
-            t_episode, s, epsilon = 0, 0, 0.0  # the next episode starts at (0, 0)
-            v_fill, v_head, looping = ae.clear(visit_buffer, visit_counts, v_fill)
+            t_episode, s = 0, 0  # the next episode starts at (0, 0)
+            if episode_buffer:  # exploration.buffer=episode
+                epsilon = 0.0
+                v_fill, v_head, looping = ae.clear(visit_buffer, visit_counts, v_fill)
         if due:
             paused = 1
             break
