@@ -32,7 +32,7 @@ NOT_RESULTS = ("stage", "paths", "store", "report", "tracking", "metrics", "stud
 #: them pretrains once. A new runtime-only key is declared by adding it here.
 RUNTIME_ONLY = (
     "agent", "schedule", "fear_field", "exploration", "env.slip_prob",
-    "shield.feedback_fear_field", "qlearning.runtime_epsilon",
+    "shield.feedback_fear_field", "curriculum.runtime_epsilon",
     "model.n_dataset", "model.buffer_size",
 )  # fmt: skip
 
