@@ -43,10 +43,14 @@ qlearning:            # §3.3, Table 3 "Agent"
   runtime_epsilon: 0.0           # method §9: every variant's epsilon at runtime (Table 3's CL 0.1
                                  # "over the whole learning process" is the other reading);
                                  # adaptive exploration's epsilon_adapt applies on top (the larger)
+  shared_updates: summed         # method §2: the num_envs instances' colliding updates of one step
+                                 # add up; averaged = they are averaged (no k * alpha > 2 overshoot)
 
 shield:               # §3.4, Table 3 "Rewards"
   feedback_shield: -10.0         # virtual s -> s reward of a proposal the shield blocks
   feedback_fear_field: -2.0      # ... that only the Fear Field blocks
+  check: path                    # method §4: a hole on the predicted path blocks the action;
+                                 # next_state = only a hole at the predicted next state (Eq. 9)
 
 fear_field:           # §5, Algorithm 1, Table 3 "Fear field"
   n_steps: 800                   # sliding window of the width (Eq. 8)

@@ -126,6 +126,12 @@ def test_map_stage_draws_a_generated_map(tmp_path):
         ("exploration.shielded=maybe", "exploration.shielded='maybe': must be true or false"),
         ("fear_field.reset_on_retrain=1", "fear_field.reset_on_retrain=1: must be true or false"),
         ("qlearning.runtime_epsilon=1.5", "qlearning.runtime_epsilon=1.5: must be a number in"),
+        ("shield.check=cells", "shield.check='cells': allowed are path, next_state"),
+        ("model.retrain_rule=steps",
+         "model.retrain_rule='steps': allowed are since_mismatch, timer"),
+        ("model.keep_cut_short=yes", "model.keep_cut_short='yes': must be true or false"),
+        ("qlearning.shared_updates=mean",
+         "qlearning.shared_updates='mean': allowed are summed, averaged"),
     ],
 )
 def test_invalid_switch_values_name_the_key(make_cfg, override, message):

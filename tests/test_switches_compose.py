@@ -19,6 +19,11 @@ SWEEP = {
     "exploration.shielded=false": (lambda j: j.params.explore_shielded, False, False),
     "fear_field.reset_on_retrain=true": (lambda j: j.params.reset_on_retrain, True, False),
     "qlearning.runtime_epsilon=0.1": (lambda j: j.params.runtime_epsilon, 0.1, False),
+    # issue 20: the shield's check and the given model's data are pretraining's too
+    "shield.check=next_state": (lambda j: j.params.path_check, False, True),
+    "model.retrain_rule=timer": (lambda j: j.params.retrain_timer, True, False),
+    "model.keep_cut_short=true": (lambda j: j.params.keep_cut_short, True, True),
+    "qlearning.shared_updates=averaged": (lambda j: j.params.averaged_updates, True, True),
 }  # fmt: skip
 
 

@@ -13,10 +13,12 @@ from omegaconf import DictConfig, ListConfig, OmegaConf
 from omegaconf.errors import ConfigAttributeError, ConfigKeyError
 
 from ffrepro import CONF_DIR
+from ffrepro.agents.shield import SHIELD_CHECKS
 from ffrepro.agents.variants import variants_from_config
 from ffrepro.envs.lake import DENSE_REWARDS
 from ffrepro.envs.maps import MapError
 from ffrepro.envs.schedule import Schedule
+from ffrepro.kernels.agent import RETRAIN_RULES, SHARED_UPDATES
 from ffrepro.lake_map import GENERATED, lake_map
 
 STAGES = ("all", "pretrain", "runtime", "metrics", "figures", "report", "map")
@@ -56,6 +58,12 @@ def _bool(cfg, key):
         raise ConfigError(f"{key}={value!r}: must be true or false")
 
 
+def _choice(cfg, key, allowed):
+    value = _get(cfg, key)
+    if value not in allowed:
+        raise ConfigError(f"{key}={value!r}: allowed are {', '.join(allowed)}")
+
+
 def validate(cfg: DictConfig) -> None:
     """Raise :class:`ConfigError` for the first invalid value in ``cfg``."""
     try:
@@ -86,6 +94,10 @@ def _validate(cfg: DictConfig) -> None:
     _bool(cfg, "exploration.shielded")
     _bool(cfg, "fear_field.reset_on_retrain")
     _number(cfg, "qlearning.runtime_epsilon", 0.0, 1.0)
+    _choice(cfg, "qlearning.shared_updates", SHARED_UPDATES)
+    _choice(cfg, "shield.check", SHIELD_CHECKS)
+    _choice(cfg, "model.retrain_rule", RETRAIN_RULES)
+    _bool(cfg, "model.keep_cut_short")
     _number(cfg, "tracking.episodes_per_point", 1, inf, integer=True)
     for key in (
         "hidden",

@@ -20,7 +20,7 @@ from ffrepro.lake_map import lake_map
 from ffrepro.store import Store, key_of
 
 #: The model's settings only retraining (at runtime) reads: a sweep over them pretrains once.
-RUNTIME_MODEL_KEYS = ("n_dataset", "buffer_size")
+RUNTIME_MODEL_KEYS = ("n_dataset", "buffer_size", "retrain_rule")
 
 
 @dataclass
@@ -81,7 +81,7 @@ class JobContext:
         return key_of({
             "map": self.desc, "rewards": dict(c.env.rewards), "steps": c.env.max_episode_steps,
             "settings": settings.__dict__, "q": q,
-            "feedback": c.shield.feedback_shield, "model": model,
+            "feedback": c.shield.feedback_shield, "check": c.shield.check, "model": model,
             "seed": c.seed, "tests": c.tests, "code": ffrepro.source_hash(),
         })  # fmt: skip
 

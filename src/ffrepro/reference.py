@@ -65,11 +65,13 @@ def cells_to_move(slip, slip_prob, rng):
 
 
 class Checker:
-    """Shield and Fear Field checks for one state, by walking the grid (method §3-5)."""
+    """Shield and Fear Field checks for one state, by walking the grid (method §3-5). The shield
+    checks the predicted path, or with ``path_check`` false its last cell only (Eq. 9)."""
 
-    def __init__(self, holes: np.ndarray):
+    def __init__(self, holes: np.ndarray, path_check: bool = True):
         self.holes = holes
         self.height, self.width = holes.shape
+        self.path_check = path_check
 
     def inside(self, r, c):
         return 0 <= r < self.height and 0 <= c < self.width
@@ -99,7 +101,8 @@ class Checker:
         shield_ok, ff_ok = [True] * 4, [True] * 4
         for a in range(4):
             (pr, pc), path = self.predicted(r, c, a, cells[a])
-            if shield and any(self.holes[i, j] for i, j in path):
+            checked = path if self.path_check else [(pr, pc)]  # Eq. 9: the next state only
+            if shield and any(self.holes[i, j] for i, j in checked):
                 shield_ok[a] = False
             if fear_field and (pr, pc) != (r, c) and self.in_fear_field(pr, pc, d_row, d_col):
                 dr, dc = ACTION_DELTAS[a]
@@ -143,9 +146,12 @@ def run_robot(holes, q, cells, variant, slips, prm, rng_state, model=None, lane=
 
     The switches are ``prm``'s: ``runtime_epsilon`` (every variant's epsilon; adaptive
     exploration's applies on top, the larger of the two), ``explore_shielded`` (false: random
-    proposals run unchecked) and ``reset_on_retrain`` (both widths and their window restart at 0
-    when the model is retrained)."""
-    checker = Checker(holes)
+    proposals run unchecked), ``reset_on_retrain`` (both widths and their window restart at 0
+    when the model is retrained), ``path_check`` (false: the shield checks the predicted next
+    state only), ``retrain_timer`` (retrain on a mismatch ``n_dataset`` steps or more after the
+    last retraining, Algorithm 1 line 6) and ``keep_cut_short`` (cut-short motions give samples
+    too)."""
+    checker = Checker(holes, prm.path_check)
     height, width = holes.shape
     goal = (height - 1, width - 1)
     rng = SplitMix64(rng_state)
@@ -190,11 +196,15 @@ def run_robot(holes, q, cells, variant, slips, prm, rng_state, model=None, lane=
                             inst = min(math.ceil(prm.safety_factor * e), MAX_WIDTH)
                         recent[j].append(inst)
                         widths[j] = max(recent[j])
-                if max(errors) > prm.lambda_bar and not armed:
+                mismatch = max(errors) > prm.lambda_bar
+                if prm.retrain_timer:  # steps since the last retraining, due on a mismatch
+                    armed, since = mismatch, since + 1
+                elif mismatch and not armed:  # samples since the first mismatch
                     armed, since = True, 0
-                if not (out.hit_wall or out.unsafe or out.goal):
+                if prm.keep_cut_short or not (out.hit_wall or out.unsafe or out.goal):
                     samples.append((ACTION_DELTAS[a], (out.row - r, out.col - c)))
-                    since += armed
+                    if not prm.retrain_timer:
+                        since += armed
             aware = shield and prm.shield_aware  # the masks of the shield-aware bootstrap
             if out.terminated:
                 boot = 0
@@ -222,7 +232,7 @@ def run_robot(holes, q, cells, variant, slips, prm, rng_state, model=None, lane=
                 n_rep = max(Counter(visited).values())
                 epsilon = prm.epsilon_adapt if n_rep >= prm.n_loop else 0.0
             r, c = out.row, out.col
-            if armed and since >= prm.n_dataset:  # retrain between two steps (Algorithm 1, 6-8)
+            if armed and since >= prm.n_dataset and samples:  # retrain (Algorithm 1, 6-8)
                 u = np.array([[x for x, _ in samples]])
                 d = np.array([[y for _, y in samples]])
                 fit(model, np.array([lane]), u, d, np.array([len(samples)]))
@@ -251,9 +261,10 @@ def run_robot(holes, q, cells, variant, slips, prm, rng_state, model=None, lane=
 def pretrain_lane(holes, cells, prm, n_episodes, num_envs, q_init, curriculum_starts, n_e,
                   epsilon0, decay, shaping, rng_state):
     """One test's pretraining (method §8): ``num_envs`` instances share ``q``; the updates of one
-    step are computed from the table before the step and then all added (collisions accumulate).
+    step are computed from the table before the step and then all added (collisions accumulate),
+    or with ``prm.averaged_updates`` each ``(s, a)`` moves by the mean of its updates.
     Returns ``(q, visits, rewards, steps, outcomes)``."""
-    checker = Checker(holes)
+    checker = Checker(holes, prm.path_check)
     height, width = holes.shape
     goal = (height - 1, width - 1)
     rng = SplitMix64(rng_state)
@@ -314,6 +325,7 @@ def pretrain_lane(holes, cells, prm, n_episodes, num_envs, q_init, curriculum_st
                 if next_episode < n_episodes:
                     start(i)
         old = [q[s, a] for s, a, _ in pending]
+        share = Counter((s, a) for s, a, _ in pending) if prm.averaged_updates else None
         for (s, a, target), q_old in zip(pending, old, strict=True):
-            q[s, a] += prm.alpha * (target - q_old)
+            q[s, a] += prm.alpha * (target - q_old) / (share[s, a] if share else 1)
     return q, visits, rewards, steps, outcomes

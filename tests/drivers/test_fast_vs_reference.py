@@ -36,9 +36,17 @@ def lane_state(seed):
     return int(seed_lanes(seed, 1)[0])
 
 
-@pytest.mark.parametrize("curriculum, map_seed", [("on", 1), ("off", 2), ("off", 3)])
-def test_pretraining_matches_reference(make_cfg, curriculum, map_seed):
-    overrides = [f"curriculum={curriculum}", *SMALL]
+AVERAGED = "qlearning.shared_updates=averaged"
+NEXT_STATE = "shield.check=next_state"
+
+
+@pytest.mark.parametrize(
+    "curriculum, map_seed, switches",
+    [("on", 1, []), ("off", 2, []), ("off", 3, []), ("on", 1, [AVERAGED, NEXT_STATE]),
+     ("off", 3, [AVERAGED, "model.keep_cut_short=true"])],
+)
+def test_pretraining_matches_reference(make_cfg, curriculum, map_seed, switches):
+    overrides = [f"curriculum={curriculum}", *SMALL, *switches]
     overrides += CL_SMALL if curriculum == "on" else ["curriculum.episodes=60"]
     cfg = make_cfg(*overrides)
     world = build_world(generate(9, 0.15, map_seed))
@@ -49,6 +57,9 @@ def test_pretraining_matches_reference(make_cfg, curriculum, map_seed):
     fast = pretrain(world, settings, prm, cfg.model, seeds, on_chunk=done.append, chunk_steps=17)
     assert len(done) > 1 and done == sorted(done)  # 17 steps a call: many calls, never back
     assert 0 <= done[0] and done[-1] <= 2 * settings.episodes  # episodes ended, of both tests
+    if AVERAGED in switches:  # some updates collided
+        summed = pretrain(world, settings, prm._replace(averaged_updates=False), cfg.model, seeds)
+        assert not np.array_equal(summed.q, fast.q)
     models = DynamicsModels(2, [0, 0], epochs=cfg.model.epochs)
     models.load_state_dict(fast.model_state)
     shaping = dense_reward_table(settings.dense_reward, world.holes, world.goal, prm.gamma)
@@ -69,6 +80,8 @@ def test_pretraining_matches_reference(make_cfg, curriculum, map_seed):
 
 UNCHECKED = "exploration.shielded=false"
 RESET = "fear_field.reset_on_retrain=true"
+TIMER = "model.retrain_rule=timer"
+KEEP = "model.keep_cut_short=true"
 
 
 @pytest.mark.parametrize(
@@ -79,6 +92,9 @@ RESET = "fear_field.reset_on_retrain=true"
         (6, 1.0, [UNCHECKED, RESET, "qlearning.runtime_epsilon=0.05"]),
         (9, 0.7, [UNCHECKED]),
         (4, 1.0, [RESET, "qlearning.runtime_epsilon=0.2"]),
+        (7, 1.0, [NEXT_STATE, TIMER, KEEP]),
+        (6, 0.7, [TIMER, "qlearning.runtime_epsilon=0.05"]),
+        (8, 1.0, [KEEP, NEXT_STATE]),
     ],
 )
 def test_runtime_matches_reference(make_cfg, map_seed, slip_prob, switches):
@@ -101,6 +117,14 @@ def test_runtime_matches_reference(make_cfg, map_seed, slip_prob, switches):
         kept = adapt(world, pre, variants, slips, prm._replace(reset_on_retrain=False), cfg.model,
                      cfg.exploration.k_b, seeds)  # fmt: skip
         assert not np.array_equal(kept.episodes.width_sum, ep.width_sum)
+    for switch, field in ((NEXT_STATE, "path_check"), (TIMER, "retrain_timer"),
+                          (KEEP, "keep_cut_short")):  # fmt: skip
+        if switch in switches:  # it changed the Q-tables or the retrainings (same pretraining)
+            flipped = prm._replace(**{field: not getattr(prm, field)})
+            other = adapt(world, pre, variants, slips, flipped, cfg.model, cfg.exploration.k_b,
+                          seeds)  # fmt: skip
+            same = np.array_equal(other.episodes.retrainings, ep.retrainings)
+            assert not (same and np.array_equal(other.q, fast.q)), switch
     for v, variant in enumerate(variants):
         for t, seed in enumerate(seeds):
             model = DynamicsModels(1, [0], epochs=cfg.model.epochs)

@@ -6,9 +6,10 @@ import pytest
 
 from ffrepro.agents.attribution import COUNT_NAMES
 from ffrepro.agents.fear_field import new_width_memory
+from ffrepro.agents.shield import predicted_cells
 from ffrepro.agents.variants import Variant
 from ffrepro.drivers.runtime import new_runtime_state, retrained
-from ffrepro.envs.lake import HOLE
+from ffrepro.envs.lake import HOLE, TIMEOUT
 from ffrepro.envs.world import build_world
 from ffrepro.kernels import agent as kernel
 from ffrepro.rng import seed_lanes
@@ -26,12 +27,12 @@ CAUSE = {name.removeprefix("unsafe_"): code for code, name in enumerate(COUNT_NA
 LEFT, DOWN, RIGHT, UP = range(4)
 
 
-def robot(desc, variant, cells, q=None, start=0, seed=0):
+def robot(desc, variant, cells, q=None, start=0, seed=0, path_check=True):
     """One runtime robot on the lake ``desc`` whose model predicts ``cells`` per action."""
     world = build_world(desc)
     q = np.zeros((1, world.n_states, 4)) if q is None else q[None].astype(float)
     state = new_runtime_state(world.safety, q, np.array([cells], np.int64), [variant], 1, 20,
-                              1000, seed_lanes(seed, 1))  # fmt: skip
+                              1000, seed_lanes(seed, 1), path_check=path_check)  # fmt: skip
     state.pos[0] = start
     return world, state
 
@@ -237,3 +238,151 @@ def test_after_a_reset_widths_regrow_from_new_mismatches_only():
     run(world, state, [1], prm)
     assert state.t_robot[0] == 3
     assert state.widths[0].tolist() == [1, 0]
+
+
+# --- issue 20: the shield's check, the retraining rule, cut-short samples, shared updates ---
+
+
+@pytest.mark.parametrize("check", ["path", "next_state"])
+def test_the_next_state_check_lets_a_predicted_jump_over_a_hole_through(check):
+    """S F F F     The model predicts 2 cells; slip 1 moves 2. DOWN's predicted path from (0, 0)
+    H F F F     is (1, 0), (2, 0): the path check blocks it (one shield block). Its predicted
+    F F F F     next state (2, 0) is frozen: Eq. 9's next-state check allows it, and the robot
+    F F F G     falls into (1, 0) on the way (a greedy action the shield let through on a wrong
+    prediction). One step; the reference agrees."""
+    from ffrepro.reference import run_robot
+
+    desc = ["SFFF", "HFFF", "FFFF", "FFFG"]
+    q = q_table(16, {})
+    prm = PRM._replace(max_episode_steps=1, path_check=check == "path")
+    world, state = robot(desc, SHIELDED, [2] * 4, q, path_check=prm.path_check)
+    ep = run(world, state, [1], prm)
+    got = (ep.outcome[0, 0], ep.shield_blocks[0, 0], ep.unsafe_cause[0, 0])
+    assert got == ((TIMEOUT, 1, 0) if check == "path" else (HOLE, 0, CAUSE["greedy_model_error"]))
+    rec = run_robot(world.holes, q.copy(), [2] * 4, SHIELDED, [1], prm, int(seed_lanes(0, 1)[0]))
+    assert (rec["outcome"][0], rec["shield_blocks"][0], rec["unsafe_cause"][0]) == got
+
+
+def reference_robot(desc, variant, q, slips, prm):
+    """The reference's records of the same robot, whose model predicts 1 cell and keeps doing so
+    when it is retrained (fitted on slip-0 moves, then retrained for 0 epochs)."""
+    from ffrepro.agents.dynamics_model import DynamicsModels
+    from ffrepro.drivers.model_training import fit
+    from ffrepro.reference import run_robot
+
+    model = DynamicsModels(1, [0])
+    u = np.random.default_rng(0).integers(-1, 2, size=(1, 300, 2))
+    fit(model, np.array([0]), u, u, np.array([300]))
+    assert predicted_cells(model.displacement_table(np.array([0]))[0]).tolist() == [1] * 4
+    model.epochs = 0
+    return run_robot(build_world(desc).holes, q.copy(), [1] * 4, variant, slips, prm,
+                     int(seed_lanes(0, 1)[0]), model=model)  # fmt: skip
+
+
+@pytest.mark.parametrize("rule", ["since_mismatch", "timer"])
+def test_the_timer_retrains_on_the_first_mismatch_n_dataset_steps_after_the_last(rule):
+    """Open 10 x 10 lake, greedy DOWN, episodes of 2 steps, n_dataset = 3, the model predicts 1
+    cell (and still does after a retraining). Episodes 0 and 1 at slip 0: steps 1-4 as
+    predicted, no mismatch (the timer's 4 >= 3 steps do not retrain without one). Episodes 2 and
+    3 at slip 1: steps 5-8 move 2 cells, each a mismatch. The timer (Algorithm 1, line 6: a
+    mismatch with t >= t_LastTrain + n_Dataset, t_LastTrain = 0 at the start) is due after step
+    5, then after step 8 (3 steps later); since_mismatch counts the samples since the first
+    mismatch, steps 5, 6, 7: due after step 7, and step 8 starts a new count. The reference
+    retrains in the same episodes."""
+    prm = PRM._replace(n_dataset=3, max_episode_steps=2, retrain_timer=rule == "timer")
+    q = q_table(100, {})
+    slips = [0, 0, 1, 1]
+    world, state = robot(OPEN, FEAR_FIELD, [1] * 4, q)
+    ep = run(world, state, slips, prm)
+    paused_at = []  # the robot's steps when it paused for a retraining
+    while state.due[0]:
+        paused_at.append(int(state.t_robot[0]))
+        retrained(world.safety, state, np.array([0]), np.array([[1] * 4]), False)
+        ep = ep._replace(retrainings=ep.retrainings + run(world, state, slips, prm).retrainings)
+    assert state.episode[0] == 4
+    assert paused_at == ([5, 8] if rule == "timer" else [7])
+    expected = [0, 0, 1, 1] if rule == "timer" else [0, 0, 0, 1]
+    assert ep.retrainings[0].tolist() == expected
+    assert reference_robot(OPEN, FEAR_FIELD, q, slips, prm)["retrainings"] == expected
+
+
+@pytest.mark.parametrize("keep", [False, True])
+def test_keep_cut_short_stores_the_samples_of_motions_a_wall_stopped(keep):
+    """Open 10 x 10 lake, slip 1, the model predicts 1 cell, n_dataset = 2. Step 1: RIGHT from
+    (0, 0) to (0, 2), a mismatch and a sample (0, 2). Steps 2 and 3: UP at (0, 2) into the wall:
+    predicted and moved 0 cells, no error. By default they give no sample: one sample, nothing
+    due. With keep_cut_short step 2 stores the sample ((-1, 0), (0, 0)), the second since the
+    mismatch: due after step 2. The reference retrains in the same episode."""
+    prm = PRM._replace(n_dataset=2, max_episode_steps=3, keep_cut_short=keep)
+    q = q_table(100, {0: RIGHT, 2: UP})
+    world, state = robot(OPEN, FEAR_FIELD, [1] * 4, q)
+    ep = run(world, state, [1], prm)
+    assert state.sample_fill[0] == (2 if keep else 1)
+    assert state.sample_d[0, 0].tolist() == [0, 2]
+    if keep:
+        assert state.due[0] and state.t_robot[0] == 2
+        assert state.sample_u[0, 1].tolist() == [-1, 0] and state.sample_d[0, 1].tolist() == [0, 0]
+    else:
+        assert not state.due[0] and state.t_robot[0] == 3
+    assert ep.retrainings[0, 0] == keep
+    assert reference_robot(OPEN, FEAR_FIELD, q, [1], prm)["retrainings"] == [int(keep)]
+
+
+@pytest.mark.parametrize("updates", ["summed", "averaged"])
+def test_three_instances_updating_one_pair_in_one_step(updates):
+    """S F F     Pretraining, 3 instances from (0, 0), epsilon 0, episodes of one step, no holes
+    F F F     (every action allowed). Q(0, RIGHT) = 1 is greedy, Q(1, RIGHT) = 5: all three move
+    F F G     RIGHT to 1 with the same target -0.01 + 0.999 * 5 = 4.985, a gap of 3.985 to the
+    old 1. Summed (method §2): 1 + 3 * 0.4 * 3.985 = 5.782. Averaged: 1 + 0.4 * 3.985 = 2.594.
+    The reference (its q_init is the table) gives the same."""
+    from ffrepro.agents.curriculum import task_starts
+    from ffrepro.reference import pretrain_lane
+
+    desc = ["SFF", "FFF", "FFG"]
+    world = build_world(desc)
+    q = np.zeros((9, 4))
+    q[0, RIGHT], q[1, RIGHT] = 1.0, 5.0
+    prm = PRM._replace(max_episode_steps=1, averaged_updates=updates == "averaged")
+    expected = 5.782 if updates == "summed" else 2.594
+    tasks = task_starts(world.holes, world.lake, 1)
+    pt = kernel.Pretraining(
+        q=q[None].copy(), shield_mask=np.full((1, 9), 0b1111, np.uint8),
+        pos=np.zeros((1, 3), np.int64), t_episode=np.zeros((1, 3), np.int64),
+        episode_of=np.full((1, 3), -1, np.int64), next_episode=np.zeros(1, np.int64),
+        visits=np.zeros((1, 9), np.int64), rng=seed_lanes(0, 1),
+    )  # fmt: skip
+    zeros = np.zeros(9)
+    records = np.zeros((1, 3)), np.zeros((1, 3), np.int64), np.zeros((1, 3), np.int8)
+    unfinished = kernel.pretrain_steps(
+        world.lake.next_state, world.lake.reward, world.lake.flags, zeros, zeros, prm, 3, *tasks,
+        0, 0.0, 0.0, pt, *records, np.zeros((1, 3)), 10,
+    )  # fmt: skip
+    assert unfinished == 0 and pt.visits[0, 1] == 3 and records[1].tolist() == [[1, 1, 1]]
+    assert pt.q[0, 0, RIGHT] == pytest.approx(expected, abs=1e-12)
+    ref_q = pretrain_lane(world.holes, [1] * 4, prm, 3, 3, q, tasks, 0, 0.0, 0.0, (zeros, zeros),
+                          int(seed_lanes(0, 1)[0]))[0]  # fmt: skip
+    assert ref_q[0, RIGHT] == pytest.approx(expected, abs=1e-12)
+    np.testing.assert_array_equal(np.delete(ref_q.ravel(), RIGHT), np.delete(q.ravel(), RIGHT))
+
+
+@pytest.mark.parametrize("updates", ["summed", "averaged"])
+def test_sixteen_instances_with_curriculum_diverge_only_when_summed(make_cfg, updates):
+    """lake12, CL's first 4 tasks (400 episodes), 16 instances: they start on the few cells near
+    the goal and update the same pairs together. Summed, k * alpha > 2 on a pair overshoots more
+    than it corrects and the values blow up (method §2). Averaged, each update is a convex
+    combination of the old value and targets, which never exceed the goal's 100."""
+    from ffrepro.drivers.pretraining import PretrainSettings, pretrain
+    from ffrepro.envs.maps import load_map
+
+    cfg = make_cfg("env=lake12", "curriculum=on", "curriculum.n_e=100", "curriculum.tasks=4",
+                   "curriculum.episodes_after=0", "qlearning.num_envs=16", "model.epochs=5",
+                   f"qlearning.shared_updates={updates}", "model.given_model_samples=100")
+    settings = PretrainSettings.from_config(cfg.curriculum, cfg.model, cfg.qlearning)
+    pre = pretrain(build_world(load_map("lake12")), settings, kernel.Params.from_config(cfg),
+                   cfg.model, np.random.SeedSequence(0).spawn(2))  # fmt: skip
+    with np.errstate(invalid="ignore"):
+        top = np.nanmax(np.abs(pre.q), axis=(1, 2))
+    if updates == "summed":
+        assert (top > 1e6).all()
+    else:
+        assert np.isfinite(pre.q).all() and pre.q.max() <= 100 and (top > 90).all()

@@ -1,7 +1,9 @@
 """Shield with a learned dynamics model (paper §3.4, Fig. 1; method §3-4).
 
 An action is *shield-unsafe* when its predicted path, every cell from ``s`` (excluded) to the
-predicted next state (included) along the action's direction, contains a hole. The safe policy
+predicted next state (included) along the action's direction, contains a hole; with
+``shield.check=next_state`` only when the predicted next state is a hole (Eq. 9's
+``s_pred in S_unsafe``). The safe policy
 executes the allowed action of highest Q (:func:`ffrepro.agents.qlearning.greedy`); the fallback
 chain is :func:`choose`, which also says who blocked the proposal; the loops then apply the
 feedback rewards of the blocked proposal (-10 shield, -2 Fear Field only, Table 3).
@@ -17,9 +19,12 @@ import numpy as np
 
 from ffrepro.agents.fear_field import fear_field_blocked
 from ffrepro.agents.qlearning import greedy
+from ffrepro.envs.geometry import box_has_hole
 from ffrepro.envs.lake import ACTION_DELTAS
 
 ALL_ACTIONS = 0b1111
+#: The readings of ``shield.check``, the method's first: the predicted path, or its last cell.
+SHIELD_CHECKS = ("path", "next_state")
 
 
 def predicted_cells(displacement: np.ndarray) -> np.ndarray:
@@ -50,15 +55,20 @@ def predicted_next(room_ahead, width, s, a, cells):
 
 
 @nb.njit(cache=True)
-def action_masks(tabs, s, cells, use_shield, use_ff, d_row, d_col):
-    """Bit masks over actions (bit a set = allowed): ``(shield_ok, fear_field_ok)``."""
+def action_masks(tabs, s, cells, use_shield, use_ff, d_row, d_col, path_check=True):
+    """Bit masks over actions (bit a set = allowed): ``(shield_ok, fear_field_ok)``. The shield
+    checks the predicted path, or with ``path_check`` false the predicted next state only."""
     shield_ok = ALL_ACTIONS
     ff_ok = ALL_ACTIONS
     for a in range(4):
-        if use_shield and tabs.hole_ahead[s, a] <= cells[a]:
+        p = predicted_next(tabs.room_ahead, tabs.width, s, a, cells[a])
+        if use_shield and (
+            tabs.hole_ahead[s, a] <= cells[a] if path_check
+            else box_has_hole(tabs.holes_sat, tabs.row[p], tabs.col[p], 0, 0, tabs.height,
+                              tabs.width)
+        ):  # fmt: skip
             shield_ok &= ~(1 << a)
         if use_ff:
-            p = predicted_next(tabs.room_ahead, tabs.width, s, a, cells[a])
             if fear_field_blocked(tabs, p, s, a, d_row, d_col):
                 ff_ok &= ~(1 << a)
     return shield_ok, ff_ok
@@ -95,8 +105,8 @@ def choose(q, s, proposal, shield_ok, ff_ok, rng, lane):
 
 
 @nb.njit(cache=True)
-def shield_masks(tabs, cells, out):
+def shield_masks(tabs, cells, out, path_check=True):
     """``out[s]`` = the shield-ok bits of every state for one model's predicted ``cells``."""
     for s in range(out.shape[0]):
-        out[s] = action_masks(tabs, s, cells, True, False, 0, 0)[0]
+        out[s] = action_masks(tabs, s, cells, True, False, 0, 0, path_check)[0]
 

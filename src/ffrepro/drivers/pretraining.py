@@ -103,17 +103,18 @@ class Pretrained:
 ARRAYS = ("q", "visits", "reward", "steps", "outcome", "greedy_outcome", "loop_call_seconds")
 
 
-def nominal_samples(world: World, n: int, rng: np.random.Generator) -> tuple[np.ndarray, ...]:
+def nominal_samples(world: World, n: int, rng: np.random.Generator,
+                    keep_cut_short: bool = False) -> tuple[np.ndarray, ...]:
     """``n`` model samples of the non-slippery lake: random actions from random frozen cells,
-    motions cut short (wall, hole, goal) left out (method §3). Returns the actions' unit vectors
-    and the displacements (rows). Each candidate draws its cell, then its action, one number
-    at a time (the stream of the committed results)."""
+    motions cut short (wall, hole, goal) left out unless ``keep_cut_short`` (method §3). Returns
+    the actions' unit vectors and the displacements (rows). Each candidate draws its cell, then
+    its action, one number at a time (the stream of the committed results)."""
     frozen = np.flatnonzero(~world.holes.ravel())[:-1]  # the goal is last
     n_frozen, cut_short = len(frozen), world.lake.flags[0]
     picked = []
     while len(picked) < n:
         s, a = int(frozen[rng.integers(n_frozen)]), int(rng.integers(4))
-        if not cut_short[s, a]:
+        if keep_cut_short or not cut_short[s, a]:
             picked.append((s, a))
     s, a = np.array(picked, np.int64).reshape(-1, 2).T
     s2, w = world.lake.next_state[0, s, a], world.lake.width
@@ -126,8 +127,9 @@ def fit_given_models(world: World, seeds: list[np.random.SeedSequence], model_cf
     models = DynamicsModels.from_config(
         [int(child(s, MODEL_STREAM).generate_state(1)[0]) for s in seeds], model_cfg
     )
+    keep = bool(model_cfg.keep_cut_short)
     data = [
-        nominal_samples(world, n_samples, np.random.default_rng(child(s, DATA_STREAM)))
+        nominal_samples(world, n_samples, np.random.default_rng(child(s, DATA_STREAM)), keep)
         for s in seeds
     ]
     inputs = np.stack([u for u, _ in data])
@@ -173,7 +175,7 @@ def pretrain(
     outcome = np.zeros((n_tests, n_ep), np.int8)
     epsilon = np.zeros((n_tests, n_ep))
     for lane in range(n_tests):
-        shield_masks(world.safety, cells[lane], state.shield_mask[lane])
+        shield_masks(world.safety, cells[lane], state.shield_mask[lane], prm.path_check)
     lake = world.lake
     call_seconds = []
     while True:

@@ -1,8 +1,9 @@
 """Runtime adaptation: every variant of every test meets the schedule (paper §8.2, Algorithm 1).
 
 One robot per ``(test, variant)`` starts from the test's pretrained Q-table and given model. The
-compiled loop (:func:`ffrepro.kernels.agent.runtime_steps`) runs the robots; when a robot has
-collected ``n_dataset`` samples since a mismatch (Algorithm 1, lines 6-8) it pauses, and all paused
+compiled loop (:func:`ffrepro.kernels.agent.runtime_steps`) runs the robots; when a robot's model
+is due (``n_dataset`` samples since a mismatch, or with ``model.retrain_rule=timer`` a mismatch
+``n_dataset`` steps after the last retraining: Algorithm 1, lines 6-8) it pauses, and all paused
 robots' models are retrained together (warm start) before the loop goes on.
 """
 
@@ -69,9 +70,11 @@ def new_runtime_state(
     buffer_size: int,
     rng: np.ndarray,
     trace_steps: int = 0,
+    path_check: bool = True,
 ) -> kernel.Runtime:
     """The robots' state at the start of runtime; with ``trace_steps`` > 0 each lane records up
-    to that many steps (:data:`ffrepro.kernels.agent.TRACE_FIELDS`, Fig. 9)."""
+    to that many steps (:data:`ffrepro.kernels.agent.TRACE_FIELDS`, Fig. 9). ``path_check``:
+    the shield's check (``Params.path_check``)."""
     n_lanes = q.shape[0]
     n_states = q.shape[1]
 
@@ -115,12 +118,12 @@ def new_runtime_state(
         trace_fill=zeros(n_lanes),
     )
     for lane in range(n_lanes):
-        kernel.refresh_masks(tabs, state, lane)
+        kernel.refresh_masks(tabs, state, lane, path_check)
     return state
 
 
 def retrained(tabs, state: kernel.Runtime, lanes: np.ndarray, cells: np.ndarray,
-              reset_widths: bool) -> None:
+              reset_widths: bool, path_check: bool = True) -> None:
     """The paused ``lanes`` got new models predicting ``cells`` (one row per lane): they go on
     from the next step. With ``reset_widths`` (``fear_field.reset_on_retrain``) both Fear Field
     widths drop to 0 and the window forgets its past errors, so they regrow only from new
@@ -130,7 +133,7 @@ def retrained(tabs, state: kernel.Runtime, lanes: np.ndarray, cells: np.ndarray,
         state.widths[lanes] = 0
         state.widths_seen[lanes] = new_width_memory(len(lanes))
     for lane in lanes:
-        kernel.refresh_masks(tabs, state, lane)  # new predictions and widths: new Fear Field
+        kernel.refresh_masks(tabs, state, lane, path_check)  # new predictions: new checks
     state.due[lanes] = False
     state.armed[lanes] = False
     state.since_mismatch[lanes] = 0
@@ -175,6 +178,7 @@ def adapt(
         model_cfg.buffer_size,
         np.array(runtime_rng, np.uint64)[test_of_lane],
         len(slips) * prm.max_episode_steps if trace else 0,
+        prm.path_check,
     )
     ep = kernel.Episodes.zeros(n_lanes, len(slips))
     lake = world.lake
@@ -202,7 +206,7 @@ def adapt(
             state.sample_fill[due],
         )  # fmt: skip
         cells = np.stack([predicted_cells(t) for t in models.displacement_table(due)])
-        retrained(world.safety, state, due, cells, prm.reset_on_retrain)
+        retrained(world.safety, state, due, cells, prm.reset_on_retrain, prm.path_check)
         fit_seconds += time.perf_counter() - start
         rounds += 1
         if on_round:

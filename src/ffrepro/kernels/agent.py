@@ -33,6 +33,7 @@ from ffrepro.agents.qlearning import (
 )
 from ffrepro.agents.shield import (
     ALL_ACTIONS,
+    SHIELD_CHECKS,
     action_masks,
     allowed_mask,
     choose,
@@ -44,9 +45,14 @@ from ffrepro.kernels.lake import cells_to_move
 from ffrepro.rng import integer
 
 
+#: The readings of ``model.retrain_rule`` and ``qlearning.shared_updates``, the method's first.
+RETRAIN_RULES = ("since_mismatch", "timer")
+SHARED_UPDATES = ("summed", "averaged")
+
+
 class Params(NamedTuple):
     """Scalars of Table 3 and the switches the loops need (see conf/config.yaml for their
-    meaning). The last three default to the method's readings (docs/deviations.md)."""
+    meaning). The switches default to the method's readings (docs/deviations.md)."""
 
     alpha: float
     gamma: float
@@ -64,6 +70,10 @@ class Params(NamedTuple):
     runtime_epsilon: float = 0.0  # epsilon-greedy rate of every variant at runtime (method §9)
     explore_shielded: bool = True  # random proposals pass the shield and Fear Field (method §6)
     reset_on_retrain: bool = False  # both widths drop to 0 at a retraining (drivers.runtime)
+    path_check: bool = True  # shield.check=path; False: next_state, the predicted cell only
+    retrain_timer: bool = False  # model.retrain_rule=timer: n_dataset steps, not samples
+    keep_cut_short: bool = False  # model.keep_cut_short: a cut-short motion gives a sample too
+    averaged_updates: bool = False  # qlearning.shared_updates=averaged (pretraining)
 
     @classmethod
     def from_config(cls, cfg) -> Params:
@@ -85,6 +95,10 @@ class Params(NamedTuple):
             runtime_epsilon=float(cfg.qlearning.runtime_epsilon),
             explore_shielded=bool(cfg.exploration.shielded),
             reset_on_retrain=bool(cfg.fear_field.reset_on_retrain),
+            path_check=cfg.shield.check == SHIELD_CHECKS[0],
+            retrain_timer=cfg.model.retrain_rule == RETRAIN_RULES[1],
+            keep_cut_short=bool(cfg.model.keep_cut_short),
+            averaged_updates=cfg.qlearning.shared_updates == SHARED_UPDATES[1],
         )
 
 
@@ -111,8 +125,8 @@ class Runtime(NamedTuple):
     sample_d: np.ndarray  # (L, B, 2) int16 FIFO of observed displacements
     sample_fill: np.ndarray  # (L,) int64
     sample_head: np.ndarray  # (L,) int64
-    armed: np.ndarray  # (L,) bool: a mismatch since the last retraining
-    since_mismatch: np.ndarray  # (L,) int64 samples collected since that mismatch
+    armed: np.ndarray  # (L,) bool: a mismatch since the last retraining (timer: at this step)
+    since_mismatch: np.ndarray  # (L,) int64 samples since it (timer: steps since the retraining)
     due: np.ndarray  # (L,) bool: paused for retraining
     visit_buffer: np.ndarray  # (L, k_b) int64 adaptive exploration's FIFO
     visit_fill: np.ndarray  # (L,) int64
@@ -162,9 +176,10 @@ class Episodes(NamedTuple):
 
 
 @nb.njit(cache=True)
-def refresh_masks(tabs, rt, lane):
-    """After a (re)training: tabulate the shield's checks, invalidate the Fear Field's."""
-    shield_masks(tabs, rt.cells[lane], rt.shield_mask[lane])
+def refresh_masks(tabs, rt, lane, path_check):
+    """After a (re)training: tabulate the shield's checks (``Params.path_check``), invalidate the
+    Fear Field's."""
+    shield_masks(tabs, rt.cells[lane], rt.shield_mask[lane], path_check)
     rt.ff_version[lane] += 1
 
 
@@ -219,6 +234,7 @@ def _runtime_lane(next_state, reward, flags, moved, tabs, slips, prm, rt, ep, la
     visit_buffer, visit_counts = borrow(rt.visit_buffer[lane]), borrow(rt.visit_counts[lane])
     v_fill, v_head, looping = rt.visit_fill[lane], rt.visit_head[lane], rt.visit_looping[lane]
     base_epsilon, unchecked_exploration = prm.runtime_epsilon, not prm.explore_shielded
+    timer = prm.retrain_timer
     trace, n_traced = borrow(rt.trace[lane]), rt.trace_fill[lane]
     record = trace.shape[0] > 0  # (a recording hook: one test per step when off)
     total, n_steps, n_shield, n_ff, n_infeasible, w_row, w_col = 0.0, 0, 0, 0, 0, 0, 0
@@ -259,16 +275,19 @@ def _runtime_lane(next_state, reward, flags, moved, tabs, slips, prm, rt, ep, la
                 prm.lambda_bar, prm.safety_factor, prm.window,
             ):  # fmt: skip
                 version += 1
-            if not armed and (err_row > prm.lambda_bar or err_col > prm.lambda_bar):
+            mismatch = err_row > prm.lambda_bar or err_col > prm.lambda_bar
+            if timer:  # Algorithm 1, line 6: due on a mismatch n_dataset steps after the last
+                armed, since = mismatch, since + 1
+            elif not armed and mismatch:
                 armed, since = True, 0
-            if not f:  # a motion cut short by a wall, hole or goal shows no dynamics
+            if not f or prm.keep_cut_short:  # a motion cut short shows no dynamics (method §3)
                 sample_u[head, 0] = ACTION_DELTAS[a, 0]
                 sample_u[head, 1] = ACTION_DELTAS[a, 1]
                 sample_d[head, 0] = moved[m - 1, s, a] * ACTION_DELTAS[a, 0]  # along a's ray
                 sample_d[head, 1] = moved[m - 1, s, a] * ACTION_DELTAS[a, 1]
                 head = head + 1 if head + 1 < n_samples else 0
                 fill = min(fill + 1, n_samples)
-                since += armed
+                since += armed and not timer
         # Q-learning: the real transition and the feedback of a blocked proposal (method §2, §4)
         if terminated:
             target = r
@@ -312,7 +331,7 @@ def _runtime_lane(next_state, reward, flags, moved, tabs, slips, prm, rt, ep, la
         t_robot += 1
         t_episode += 1
         s = s2
-        due = armed and since >= prm.n_dataset
+        due = armed and since >= prm.n_dataset and fill > 0  # (timer: a sample to train on)
         ended = terminated or t_episode >= prm.max_episode_steps
         if due or ended:  # flush the episode's records
             ep.reward[lane, e] += total
@@ -410,7 +429,8 @@ def pretrain_steps(
 ):
     """Shielded, vectorised Q-learning on the non-slippery lake until ``n_episodes`` episodes per
     lane have ended (§7, §8.1). Updates of one step are computed from the table before the step
-    and then summed into it (synchronous; collisions accumulate).
+    and then summed into it (synchronous; collisions accumulate), or with
+    ``Params.averaged_updates`` the colliding updates of one ``(s, a)`` averaged.
 
     Each call advances every lane by at most ``budget`` synchronous steps and can be called again
     to go on exactly where it stopped. Returns the number of lanes not yet finished."""
@@ -439,6 +459,7 @@ def _pretrain_lane(next_state, reward, flags, shaping_before, shaping_after, prm
     pending_a = np.empty(2 * n_envs, np.int64)
     pending_target = np.empty(2 * n_envs, np.float64)
     old = np.empty(2 * n_envs, np.float64)
+    colliding = np.zeros((pt.q.shape[1] if prm.averaged_updates else 0, 4), np.int64)
     q, shield_mask = borrow(pt.q[lane]), borrow(pt.shield_mask[lane])
     visits, epsilon = borrow(pt.visits[lane]), borrow(ep_epsilon[lane])
     rewards, steps = borrow(ep_reward[lane]), borrow(ep_steps[lane])
@@ -506,8 +527,17 @@ def _pretrain_lane(next_state, reward, flags, shaping_before, shaping_after, prm
         # synchronous update: all targets were computed from the table before this step
         for k in range(n_pending):
             old[k] = q[pending_s[k], pending_a[k]]
-        for k in range(n_pending):
-            q[pending_s[k], pending_a[k]] += prm.alpha * (pending_target[k] - old[k])
+        if prm.averaged_updates:  # the k updates of one (s, a) count 1/k each (method §2)
+            for k in range(n_pending):
+                colliding[pending_s[k], pending_a[k]] += 1
+            for k in range(n_pending):
+                s, a = pending_s[k], pending_a[k]
+                q[s, a] += prm.alpha * (pending_target[k] - old[k]) / colliding[s, a]
+            for k in range(n_pending):
+                colliding[pending_s[k], pending_a[k]] = 0
+        else:
+            for k in range(n_pending):
+                q[pending_s[k], pending_a[k]] += prm.alpha * (pending_target[k] - old[k])
     pt.pos[lane], pt.t_episode[lane], pt.episode_of[lane] = own.pos, own.t_episode, own.episode_of
     pt.rng[lane], pt.next_episode[lane] = own.rng[0], next_episode
     for i in range(n_envs):
