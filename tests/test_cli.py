@@ -129,6 +129,12 @@ def test_map_stage_draws_a_generated_map(tmp_path):
         ("fear_field.width_rule=max", "fear_field.width_rule='max': allowed are window_max, "
                                       "last_mismatch, current"),
         ("exploration.buffer=test", "exploration.buffer='test': allowed are episode, runtime"),
+        ("shield.check=cells", "shield.check='cells': allowed are path, next_state"),
+        ("model.retrain_rule=steps",
+         "model.retrain_rule='steps': allowed are since_mismatch, timer"),
+        ("model.keep_cut_short=yes", "model.keep_cut_short='yes': must be true or false"),
+        ("qlearning.shared_updates=mean",
+         "qlearning.shared_updates='mean': allowed are summed, averaged"),
     ],
 )
 def test_invalid_switch_values_name_the_key(make_cfg, override, message):

@@ -22,6 +22,11 @@ SWEEP = {
     "fear_field.width_rule=current": (lambda j: j.params.width_rule, 2, False),
     "exploration.checked_by=shield": (lambda j: j.params.explore_check, 1, False),
     "exploration.buffer=runtime": (lambda j: j.params.runtime_buffer, True, False),
+    # issue 20: the shield's check and the given model's data are pretraining's too
+    "shield.check=next_state": (lambda j: j.params.path_check, False, True),
+    "model.retrain_rule=timer": (lambda j: j.params.retrain_timer, True, False),
+    "model.keep_cut_short=true": (lambda j: j.params.keep_cut_short, True, True),
+    "qlearning.shared_updates=averaged": (lambda j: j.params.averaged_updates, True, True),
 }  # fmt: skip
 
 

@@ -15,10 +15,12 @@ from omegaconf.errors import ConfigAttributeError, ConfigKeyError
 from ffrepro import CONF_DIR
 from ffrepro.agents.adaptive_exploration import BUFFERS, CHECKED_BY
 from ffrepro.agents.fear_field import WIDTH_RULES
+from ffrepro.agents.shield import SHIELD_CHECKS
 from ffrepro.agents.variants import variants_from_config
 from ffrepro.envs.lake import DENSE_REWARDS
 from ffrepro.envs.maps import MapError
 from ffrepro.envs.schedule import Schedule
+from ffrepro.kernels.agent import RETRAIN_RULES, SHARED_UPDATES
 from ffrepro.lake_map import GENERATED, lake_map
 
 STAGES = ("all", "pretrain", "runtime", "metrics", "figures", "report", "map")
@@ -97,6 +99,10 @@ def _validate(cfg: DictConfig) -> None:
     _bool(cfg, "store.keep_q_tables")
     _choice(cfg, "fear_field.width_rule", WIDTH_RULES)
     _number(cfg, "curriculum.runtime_epsilon", 0.0, 1.0)
+    _choice(cfg, "qlearning.shared_updates", SHARED_UPDATES)
+    _choice(cfg, "shield.check", SHIELD_CHECKS)
+    _choice(cfg, "model.retrain_rule", RETRAIN_RULES)
+    _bool(cfg, "model.keep_cut_short")
     _number(cfg, "tracking.episodes_per_point", 1, inf, integer=True)
     for key in (
         "hidden",

@@ -33,7 +33,7 @@ NOT_RESULTS = ("stage", "paths", "store", "report", "tracking", "metrics", "stud
 RUNTIME_ONLY = (
     "agent", "schedule", "fear_field", "exploration", "env.slip_prob",
     "shield.feedback_fear_field", "curriculum.runtime_epsilon",
-    "model.n_dataset", "model.buffer_size",
+    "model.n_dataset", "model.buffer_size", "model.retrain_rule",
 )  # fmt: skip
 
 #: Keys the pretraining (§8.1) reads: in both keys. (The keys need no such list, they take all but
