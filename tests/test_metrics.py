@@ -1,5 +1,7 @@
 """Metric formulas against hand-computed examples (Eq. 13, Eq. 14, Table 2, method §10)."""
 
+import math
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -169,3 +171,42 @@ def test_two_level_bootstrap_stays_in_the_data_and_shifts_with_it(groups, shift)
     np.testing.assert_allclose([moved.value, moved.low, moved.high],
                                [est.value + shift, est.low + shift, est.high + shift],
                                atol=1e-9)  # fmt: skip
+
+
+# --- the share of maps on which a claim holds (the robustness study's "k of N maps") ---
+
+
+def binomial_tail(k: int, n: int, p: float, upper: bool) -> float:
+    """P(X >= k) (upper) or P(X <= k) for X ~ Binomial(n, p), summed term by term."""
+    js = range(k, n + 1) if upper else range(0, k + 1)
+    return sum(math.comb(n, j) * p**j * (1 - p) ** (n - j) for j in js)
+
+
+def test_clopper_pearson_on_hand_worked_counts():
+    # 0 of 8: (1 - p)^8 = 0.025 at the high end; 8 of 8: p^8 = 0.025 at the low end
+    assert m.clopper_pearson(0, 8, 0.95) == (0.0, pytest.approx(1 - 0.025 ** (1 / 8)))
+    assert m.clopper_pearson(8, 8, 0.95) == (pytest.approx(0.025 ** (1 / 8)), 1.0)
+    assert 1 - 0.025 ** (1 / 8) == pytest.approx(0.36942, abs=1e-5)  # (the tables' 0.3694)
+    # 5 of 8: the tables' 0.2449 and 0.9148, where P(X >= 5) and P(X <= 5) are 0.025
+    low, high = m.clopper_pearson(5, 8, 0.95)
+    assert (low, high) == (pytest.approx(0.24486, abs=1e-5), pytest.approx(0.91477, abs=1e-5))
+    assert binomial_tail(5, 8, low, upper=True) == pytest.approx(0.025)
+    assert binomial_tail(5, 8, high, upper=False) == pytest.approx(0.025)
+    # 1 of 2 at 90%: P(X >= 1) = 1 - (1 - p)^2 = 0.05 and P(X <= 1) = 1 - p^2 = 0.05
+    low, high = m.clopper_pearson(1, 2, 0.90)
+    assert (low, high) == (pytest.approx(1 - 0.95**0.5), pytest.approx(0.95**0.5))
+    assert all(math.isnan(x) for x in m.clopper_pearson(0, 0, 0.95))  # no map judged
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 40).flatmap(lambda n: st.tuples(st.integers(0, n), st.just(n))),
+       st.sampled_from([0.8, 0.9, 0.95, 0.99]))  # fmt: skip
+def test_clopper_pearson_ends_leave_the_tail_on_each_side(kn, confidence):
+    k, n = kn
+    low, high = m.clopper_pearson(k, n, confidence)
+    tail = (1 - confidence) / 2
+    assert 0 <= low <= k / n <= high <= 1
+    if k > 0:  # at the low end, k or more successes have probability tail
+        assert binomial_tail(k, n, low, upper=True) == pytest.approx(tail, abs=1e-9)
+    if k < n:
+        assert binomial_tail(k, n, high, upper=False) == pytest.approx(tail, abs=1e-9)

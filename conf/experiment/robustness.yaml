@@ -2,9 +2,10 @@
 # The robustness study (issue 11): which of the paper's claims survive the choices it did not
 # publish.   python -m ffrepro -m experiment=robustness   (or bash pipelines/robustness.sh)
 # One multirun (hydra/sweeper=study expands the study section below), both curricula:
-#   replication: 8 generated 100 x 100 maps x 2 master seeds at the defaults   32 jobs
+#   replication: 16 generated 100 x 100 maps, master seed 0, at the defaults    32 jobs
 #   one factor at a time, on maps 1-3 with master seed 0:                      54 jobs
-# 86 jobs; the report is reports/robustness/ (ffrepro.robustness).
+# 86 jobs; the report is reports/robustness/ (ffrepro.robustness). The replication alone, on
+# other maps: study.maps=[9,10,...] study.factors=null report.name=<another name> (README).
 defaults:
   - override /env: generated
   - override /agent: all
@@ -18,11 +19,13 @@ report:
 study:
   factor: null                  # a job's labels, set by the sweeper (null: the replication)
   level: null
-  maps: [1, 2, 3, 4, 5, 6, 7, 8]   # env.generator.seed of the replication (seed 2024 is lake100)
-  seeds: [0, 1]                 # master seeds of the replication; the factors run with the first
+  maps: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16]   # env.generator.seed of the
+                                # replication (2024 is lake100); many maps, one seed: maps vary more
+  seeds: [0]                    # master seeds of the replication; the factors run with the first
   curricula: ["on", "off"]
   factor_maps: [1, 2, 3]        # the maps each factor's levels run on
-  factors:                      # key: what a level sets; levels: the default (the replication) first
+  factors:                      # key: what a level sets; levels: the default (the replication)
+                                # first; null: no factors (study.factors={} would merge into these)
     slip3_episodes:             # the slip-3 period's length (the others stay 300)
       levels: [300, 1000]
       override: schedule.periods=[[0,300],[1,300],[0,300],[2,300],[0,300],[3,{level}],[0,300]]

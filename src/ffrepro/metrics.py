@@ -98,6 +98,21 @@ def unsafe_states(
     }  # fmt: skip
 
 
+def clopper_pearson(k: int, n: int, confidence: float) -> tuple[float, float]:
+    """The exact (Clopper-Pearson) interval for the share behind ``k`` successes of ``n``: the
+    shares under which ``k`` or more (its low end) or ``k`` or fewer (its high end) successes
+    have probability ``(1 - confidence) / 2``, the beta quantiles; 0 at ``k = 0``, 1 at
+    ``k = n``, NaN for ``n = 0``. The robustness study's "k of N maps" (its maps are a sample)."""
+    from scipy.stats import beta
+
+    if n == 0:
+        return float("nan"), float("nan")
+    tail = (1 - confidence) / 2
+    low = 0.0 if k == 0 else float(beta.ppf(tail, k, n - k + 1))
+    high = 1.0 if k == n else float(beta.ppf(1 - tail, k + 1, n - k))
+    return low, high
+
+
 def censored_median(first: np.ndarray) -> float:
     """Median over tests of the convergence episode, a test that never converged counting as
     later than all others; NaN when the median falls on such a test (half or more of the tests

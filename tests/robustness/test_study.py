@@ -11,6 +11,7 @@ import pytest
 from ffrepro.claims import Verdict
 from ffrepro.results import JobData
 from ffrepro.robustness import callback, grid, verdicts
+from ffrepro.robustness.report import claim_sentence
 from test_pipeline import ffrepro  # the CLI in a subprocess
 
 # --- the grid ---
@@ -21,11 +22,16 @@ def test_the_study_runs_the_replication_then_each_factor_level_once(make_cfg):
     jobs = grid.jobs(cfg)
     assert len({tuple(sorted(j)) for j in jobs}) == len(jobs) == 86  # no job twice
     replication = [j for j in jobs if not any(o.startswith("study.factor=") for o in j)]
-    maps = {o for j in replication for o in j if o.startswith("env.generator.seed=")}
-    seeds = {o for j in replication for o in j if o.startswith("seed=")}
-    assert len(replication) == len(maps) * len(seeds) * 2 and len(maps) >= 8 and len(seeds) >= 2
-    assert {"env.generator.seed=1", "env.generator.seed=2"} <= maps
+    # the replication: 16 maps with one master seed (the 32 jobs of 8 maps x 2 seeds)
+    assert len(replication) == 32
+    assert {o for j in replication for o in j if o.startswith("env.generator.seed=")} == {
+        f"env.generator.seed={k}" for k in range(1, 17)}  # fmt: skip
+    assert {o for j in replication for o in j if o.startswith("seed=")} == {"seed=0"}
     assert jobs[: len(replication)] == replication  # first: the factors' jobs find its caches
+    # the factors: maps 1-3, master seed 0
+    factors = {o for j in jobs[32:] for o in j if o.startswith(("env.generator.seed=", "seed="))}
+    assert factors == {"env.generator.seed=1", "env.generator.seed=2", "env.generator.seed=3",
+                       "seed=0"}  # fmt: skip
 
     def of(factor):
         return [j for j in jobs if f"study.factor={factor}" in j]
@@ -45,6 +51,17 @@ def test_the_study_runs_the_replication_then_each_factor_level_once(make_cfg):
         in of("slip3_episodes")[0]
     )
     assert not of("convergence_window")  # from the stored results
+
+
+@pytest.mark.parametrize("switch", ["study.factors=null", "~study.factors"])
+def test_the_replication_alone_on_other_maps(make_cfg, switch):
+    cfg = make_cfg("experiment=robustness", "study.maps=[9,10,11,12,13,14,15,16]", switch)
+    jobs = grid.jobs(cfg)  # (factor_maps 1-3 are not among the maps: no factor, no matter)
+    assert sorted(jobs) == sorted([f"env.generator.seed={k}", "seed=0", f"curriculum={c}"]
+                                  for k in range(9, 17) for c in ("on", "off"))  # fmt: skip
+    # {} is merged into the factors by Hydra (a dict override merges): all of them still run
+    cfg = make_cfg("experiment=robustness", "study.factors={}")
+    assert len(grid.jobs(cfg)) == 86
 
 
 def test_a_study_whose_first_level_is_not_the_default_is_refused(make_cfg):
@@ -70,7 +87,7 @@ def test_verdicts_are_counted_per_claim_and_factor_level():
         ("f", "b"): {1: {"H3": verdict("disagrees")}, 2: {"H3": verdict("agrees")}},
     }  # fmt: skip
     pooled = {("defaults", ""): {"H3": verdict("agrees", 12.0)}}
-    rows = verdicts.count_rows(per_map, pooled, ("H1", "H3", "H4"))
+    rows = verdicts.count_rows(per_map, pooled, ("H1", "H3", "H4"), 0.95)
     counts = [tuple(r[k] for k in verdicts.ROW_FIELDS[:8]) for r in rows]
     assert counts == [  # H1: no map decided it, no row; H4: two maps decided it
         ("H3", "defaults", "", 3, 2, 0, 0, 1),
@@ -81,8 +98,32 @@ def test_verdicts_are_counted_per_claim_and_factor_level():
     assert (rows[0]["value"], rows[0]["low"], rows[0]["high"]) == (12.0, 11.0, 13.0)
     assert np.isnan(rows[1]["value"])  # no pooled verdict given for that group
     assert verdicts.share_agreeing(rows[2]) == 0.5
+    # Clopper-Pearson on 2 maps: 2 of 2 from p^2 = 0.025, 0 of 2 from (1 - p)^2 = 0.025, 1 of 2
+    # from 1 - (1 - p)^2 = 0.025 and 1 - p^2 = 0.025
+    shares = [tuple(r[k] for k in ("agree_share_low", "agree_share_high", "disagree_share_low",
+                                   "disagree_share_high")) for r in rows[1:3]]  # fmt: skip
+    assert shares == [
+        pytest.approx((0.025**0.5, 1.0, 0.0, 1 - 0.025**0.5)),
+        pytest.approx((1 - 0.975**0.5, 0.975**0.5, 1 - 0.975**0.5, 0.975**0.5)),
+    ]
     factor = grid.Factor("f", "f", ("a", "b"), "f={level}", None, None, True)
     assert verdicts.changes(per_map, factor, "H3") == {"b": [(1, "agrees", "disagrees")]}
+
+
+def test_a_claims_sentence_gives_its_count_of_maps_with_an_interval():
+    levels = ["agrees"] * 5 + ["partly"] + ["disagrees"] * 2  # 8 maps at the defaults
+    per_map = {("defaults", ""): {k: {"H4": verdict(v)} for k, v in enumerate(levels, 1)},
+               ("f", "a"): {k: {"H4": verdict("agrees")} for k in (1, 2, 3)},
+               ("f", "b"): {k: {"H4": verdict("disagrees")} for k in (1, 2, 3)}}  # fmt: skip
+    rows = verdicts.count_rows(per_map, {}, ("H4",), 0.95)
+    factor = grid.Factor("f", "f.key", ("a", "b"), "f.key={level}", None, None, True)
+    # 5 of 8: 24.5%-91.5% (the tables' Clopper-Pearson bounds); 0 of 3: 1 - 0.025^(1/3) = 70.8%
+    assert claim_sentence("H4", "H4: it", rows, per_map, [factor], 0.95) == (
+        "**H4** (it): at the defaults it holds on 5 of 8 maps (95% CI for the share of maps: "
+        "24%-91%, Clopper-Pearson), partly agrees on 1, disagrees on 2. It changes with "
+        "`f.key=b`: holds on 0 of 3 maps (95% CI 0%-71%), disagrees on 3, against 3 at its "
+        "default (agrees → disagrees on 3 maps)."
+    )
 
 
 def job_data(curriculum, variants, folder="j"):
@@ -129,6 +170,11 @@ def test_the_smoke_study_end_to_end_then_again_from_the_store(tmp_path):
     for r in rows:  # each group judged on both maps; the levels add up
         counts = [int(r[k]) for k in ("n_agree", "n_partly", "n_disagree", "n_not_measurable")]
         assert int(r["n_maps"]) == 2 == sum(counts), r
+        for side in ("agree", "disagree"):  # 0, 1 or 2 of 2 maps: Clopper-Pearson's closed forms
+            expected = {0: (0, 1 - 0.025**0.5), 1: (1 - 0.975**0.5, 0.975**0.5),
+                        2: (0.025**0.5, 1)}[int(r[f"n_{side}"])]  # fmt: skip
+            interval = (float(r[f"{side}_share_low"]), float(r[f"{side}_share_high"]))
+            assert interval == pytest.approx(expected, abs=1e-4), r
     # the default level of a factor is the replication's jobs on the factor maps (one seed here)
     for claim in {r["claim"] for r in rows}:
         same = [tuple(r[k] for k in ("n_agree", "n_partly", "n_disagree")) for r in rows
@@ -142,12 +188,24 @@ def test_the_smoke_study_end_to_end_then_again_from_the_store(tmp_path):
     assert run["jobs"] == 10 and run["maps"] == {"replication": [1, 2], "factors": [1, 2]}
     assert run["command"] == "python -m ffrepro -m experiment=robustness_smoke"
     assert run["jobs_runtime_from_store"] == 0
+    summary = (report / "summary.md").read_text()
+    assert "holds on" in summary and "Clopper-Pearson" in summary
     # again: every job's runtime results come from the store, and the report is the same
     first = (report / "claims.csv").read_text()
     ffrepro("-m", "experiment=robustness_smoke", cwd=tmp_path)
     run = json.loads((report / "run.json").read_text())
     assert run["jobs_runtime_from_store"] == 10
     assert (report / "claims.csv").read_text() == first
+    # the replication alone, on map 2 (from the store): no factor's job, no factor in the report
+    out = ffrepro("-m", "experiment=robustness_smoke", "study.maps=[2]", "study.factors=null",
+                  "report.name=replication", cwd=tmp_path)  # fmt: skip
+    assert "study: 2 of 2 jobs done" in out.stdout
+    alone = tmp_path / "reports" / "replication"
+    with open(alone / "claims.csv", newline="") as handle:
+        assert {(r["factor"], r["level"]) for r in csv.DictReader(handle)} == {("defaults", "")}
+    run = json.loads((alone / "run.json").read_text())
+    assert run["jobs"] == 2 and run["maps"] == {"replication": [2], "factors": []}
+    assert "x master seed 0 at the defaults, no factors." in (alone / "summary.md").read_text()
 
 
 def test_the_progress_line_counts_jobs_and_extrapolates_the_time_left():

@@ -71,7 +71,8 @@ class StudyCallback(SweepCallback):
         out = report_dir(config, sweep_dir)
         files, rows = report.build(sweep_dir, out, config)
         tracking.log(run_id, tracking.Logged(artifacts=[(path, "report") for path in files]))
-        counts = {r["claim"]: f"agrees on {r['n_agree']} of {r['n_maps']} maps"
+        confidence = float(config.metrics.confidence)
+        counts = {r["claim"]: report.count(r, confidence, long=True)
                   for r in rows if r["factor"] == report.DEFAULTS}  # fmt: skip
         note = "Robustness study, at the defaults:\n\n" + "\n".join(
             f"- {claim}: {count}" for claim, count in counts.items()

@@ -3,7 +3,7 @@
 Two parts, both curricula each:
 
 - the replication: every map of ``study.maps`` (``env.generator.seed``) x every master seed of
-  ``study.seeds``, at the default settings;
+  ``study.seeds``, at the default settings (alone with ``study.factors=null``);
 - one factor at a time: for each factor of ``study.factors``, each level but its first (the
   default, which the replication's jobs already ran) on every map of ``study.factor_maps``, with
   the first master seed. A factor names the config ``key`` its levels set (or an ``override``
@@ -50,8 +50,10 @@ def label(value) -> str:
 
 
 def factors(study: DictConfig) -> list[Factor]:
+    """The factors of ``study.factors``; none when it is null or removed (``study.factors=null``
+    or ``~study.factors``: the replication alone; ``study.factors={}`` would merge into them)."""
     out = []
-    for name, spec in study.factors.items():
+    for name, spec in (study.get("factors") or {}).items():
         key = f"study.factors.{name}"
         levels = spec.get("levels")
         if not levels or len(levels) < 2:
@@ -101,13 +103,13 @@ def jobs(config: DictConfig) -> list[list[str]]:
     """Every job's overrides: the replication first (its pretrainings are then in the store
     when the factors' jobs that share them start), then the factors in their order."""
     study = config.study
-    for key in ("maps", "seeds", "curricula", "factor_maps"):
+    factors_ = factors(study)
+    for key in ("maps", "seeds", "curricula") + (("factor_maps",) if factors_ else ()):
         if not study.get(key):
             raise StudyError(f"study.{key}: give at least one")
-    missing = set(study.factor_maps) - set(study.maps)
+    missing = set(study.factor_maps) - set(study.maps) if factors_ else set()
     if missing:
         raise StudyError(f"study.factor_maps: {sorted(missing)} not in study.maps")
-    factors_ = factors(study)
     check_defaults(config, factors_)
     names = list(config.agent.variants)
     out = [[f"env.generator.seed={m}", f"seed={s}", f"curriculum={c}"]

@@ -2,8 +2,9 @@
 which unpublished choices flip it.
 
 - ``claims.csv``: per claim and group (the replication's defaults, each factor level) on how many
-  maps it agrees, partly agrees, disagrees or is not measurable, and its key number with the 95%
-  interval judged on the group's maps pooled; ``claims_by_map.csv``: every map's verdict;
+  maps it agrees, partly agrees, disagrees or is not measurable, the 95% Clopper-Pearson intervals
+  for the share of maps agreeing and disagreeing (the maps are a sample), and its key number with
+  the 95% interval judged on the group's maps pooled; ``claims_by_map.csv``: every map's verdict;
 - ``table2.csv``: Table 2 pooled over the replication's maps, with two-level bootstrap intervals
   (maps, then tests: :func:`ffrepro.metrics.bootstrap_two_level`);
 - ``claims.png``: claims x factor levels, coloured by the share of maps agreeing;
@@ -108,19 +109,31 @@ def figure(rows: list[dict], claims: tuple[str, ...], columns: list[tuple[str, s
     return path
 
 
-def _count(r: dict) -> str:
-    """``2 of 8 maps (partly on 1, disagrees on 5)``."""
-    extra = [f"{w} on {r[f'n_{k}']}" for k, w in (("partly", "partly"), ("disagree", "disagrees"),
-             ("not_measurable", "not measurable")) if r[f"n_{k}"]]  # fmt: skip
-    return f"{r['n_agree']} of {r['n_maps']} maps" + (f" ({', '.join(extra)})" if extra else "")
+def share_interval(r: dict, side: str = "agree") -> str:
+    """``24%-91%``: a row's interval for the share of maps on which its claim agrees (``side``
+    ``agree``) or disagrees (``disagree``)."""
+    return f"{r[f'{side}_share_low']:.0%}-{r[f'{side}_share_high']:.0%}"
 
 
-def claim_sentence(claim: str, title: str, rows: list[dict], per_map: dict, factors) -> str:
+def count(r: dict, confidence: float, long: bool = False) -> str:
+    """``holds on 2 of 8 maps (95% CI 3%-65%), partly agrees on 1, disagrees on 5``; ``long``:
+    ``(95% CI for the share of maps: 3%-65%, Clopper-Pearson)``. The count is a sample's (of
+    maps), the interval is for the share of the generator's maps."""
+    interval = (f"{confidence:.0%} CI for the share of maps: {share_interval(r)}, Clopper-Pearson"
+                if long else f"{confidence:.0%} CI {share_interval(r)}")  # fmt: skip
+    others = (("partly", "partly agrees"), ("disagree", "disagrees"),
+              ("not_measurable", "is not measurable"))  # fmt: skip
+    extra = [f", {w} on {r[f'n_{k}']}" for k, w in others if r[f"n_{k}"]]
+    return f"holds on {r['n_agree']} of {r['n_maps']} maps ({interval})" + "".join(extra)
+
+
+def claim_sentence(claim: str, title: str, rows: list[dict], per_map: dict, factors,
+                   confidence: float) -> str:  # fmt: skip
     """On how many maps the claim holds at the defaults, and which factor levels change its
-    verdict on a map (from what to what), with their counts."""
+    verdict on a map (from what to what), with their counts and intervals."""
     default = next((r for r in rows if r["claim"] == claim and r["factor"] == DEFAULTS), None)
     title = title.removeprefix(f"{claim}: ")
-    head = (f"**{claim}** ({title}): agrees on {_count(default)} at the defaults"
+    head = (f"**{claim}** ({title}): at the defaults it {count(default, confidence, long=True)}"
             if default else f"**{claim}** ({title}): not decided at the defaults")  # fmt: skip
     flips = []
     for f in factors:
@@ -132,7 +145,7 @@ def claim_sentence(claim: str, title: str, rows: list[dict], per_map: dict, fact
             row = next(r for r in rows if r["claim"] == claim and r["factor"] == f.name
                        and r["level"] == level)  # fmt: skip
             moves = ", ".join(sorted({f"{a} → {b}" for _, a, b in changed}))
-            flips.append(f"`{f.key or f.name}={level}`: agrees on {_count(row)}, against "
+            flips.append(f"`{f.key or f.name}={level}`: {count(row, confidence)}, against "
                          f"{base['n_agree'] if base else '—'} at its default ({moves} on "
                          f"{len(changed)} map{'s' if len(changed) > 1 else ''})")  # fmt: skip
     tail = (". It changes with " + "; ".join(flips) if flips
@@ -140,7 +153,8 @@ def claim_sentence(claim: str, title: str, rows: list[dict], per_map: dict, fact
     return head + tail + "."
 
 
-def write_summary(out: Path, rows, per_map, pooled, factors, table2, study, info) -> Path:
+def write_summary(out: Path, rows, per_map, pooled, factors, table2, study, info,
+                  confidence: float) -> Path:  # fmt: skip
     from ffrepro.claims import CLAIMS
     from ffrepro.paper import TABLE2 as PAPER_TABLE2
     from ffrepro.tables import fmt
@@ -149,21 +163,28 @@ def write_summary(out: Path, rows, per_map, pooled, factors, table2, study, info
     for verdicts in pooled.values():
         for key, v in verdicts.items():
             titles.setdefault(key, v.claim)
+    seeds = f"master seed{'s' if len(study.seeds) > 1 else ''} {', '.join(map(str, study.seeds))}"
+    ofat = (f"then one factor at a time on maps {', '.join(map(str, study.factor_maps))} "
+            f"(master seed {study.seeds[0]})" if factors else "no factors")  # fmt: skip
     lines = ["# Robustness of the paper's claims", "",
-             f"{info['jobs']} jobs: the replication on {len(study.maps)} generated maps "
-             f"(`env.generator.seed` {', '.join(map(str, study.maps))}) x master seeds "
-             f"{', '.join(map(str, study.seeds))} at the defaults, then one factor at a time on "
-             f"maps {', '.join(map(str, study.factor_maps))} (master seed {study.seeds[0]}). "
-             "Verdicts by the single sweep's rules (`docs/deviations.md`), one per map (its "
-             "master seeds pooled); `claims.csv` counts them, `claims_by_map.csv` lists them, "
-             "`claims.png` shows them.", "", "## Claims", ""]  # fmt: skip
+             f"{info['jobs']} jobs: the replication on {len(study.maps)} generated "
+             f"map{'s' if len(study.maps) > 1 else ''} "
+             f"(`env.generator.seed` {', '.join(map(str, study.maps))}) x {seeds} at the "
+             f"defaults, {ofat}. Verdicts by the single sweep's rules (`docs/deviations.md`), one "
+             "per map (its master seeds pooled); `claims.csv` counts them, `claims_by_map.csv` "
+             "lists them, `claims.png` shows them. The maps are a sample of the generator's: "
+             f"each count of maps comes with the {confidence:.0%} Clopper-Pearson (exact "
+             "binomial) interval for the share of maps on which the claim holds; another sample "
+             "of maps can give another count within it.", "", "## Claims", ""]  # fmt: skip
     for claim in CLAIMS:
         if claim in titles:
-            lines.append(f"- {claim_sentence(claim, titles[claim], rows, per_map, factors)}")
+            sentence = claim_sentence(claim, titles[claim], rows, per_map, factors, confidence)
+            lines.append(f"- {sentence}")
     lines += ["", "## Which choices match the paper", "",
               "Per claim, the settings under which it agrees on most of the maps judged (the "
               "paper's verdict) and those under which it disagrees on most: the replication "
-              "(`defaults`) and each factor's other levels.", "",
+              f"(`defaults`) and each factor's other levels, with the {confidence:.0%} "
+              "Clopper-Pearson interval for the share of maps.", "",
               "| claim | agrees on most maps | disagrees on most maps |",
               "|---|---|---|"]  # fmt: skip
     settings = settings_of(factors)
@@ -175,11 +196,12 @@ def write_summary(out: Path, rows, per_map, pooled, factors, table2, study, info
         for r in (
             r for r in rows if r["claim"] == claim and (r["factor"], r["level"]) not in firsts
         ):  # (a factor's default level: the replication's jobs on fewer maps)
-            for level, key in (("agrees", "n_agree"), ("disagrees", "n_disagree")):
-                if 2 * r[key] > r["n_maps"]:
+            for level, key in (("agrees", "agree"), ("disagrees", "disagree")):
+                if 2 * r[f"n_{key}"] > r["n_maps"]:
                     name = "defaults" if r["factor"] == DEFAULTS else \
                         "=".join(settings[(r["factor"], r["level"])])  # fmt: skip
-                    side[level].append(f"`{name}` ({r[key]}/{r['n_maps']})")
+                    side[level].append(f"`{name}` ({r[f'n_{key}']}/{r['n_maps']}, "
+                                       f"{share_interval(r, key)})")  # fmt: skip
         lines.append(f"| {claim} | {', '.join(side['agrees']) or '—'} | "
                      f"{', '.join(side['disagrees']) or '—'} |")  # fmt: skip
     pooled_maps = "/".join(str(n) for n in sorted({r["maps"] for r in table2}))  # as the rows say
@@ -233,7 +255,8 @@ def build(sweep_dir: Path, out: Path, config: DictConfig) -> tuple[list[Path], l
     factors = grid.factors(study)
     grouped = groups(jobs, study, factors)
     per_map, pooled = judged(grouped, config.metrics)
-    rows = count_rows(per_map, pooled, CLAIMS)
+    confidence = float(config.metrics.confidence)
+    rows = count_rows(per_map, pooled, CLAIMS, confidence)
     settings = settings_of(factors)
     shown = [r | dict(zip(("factor", "level"), settings[(r["factor"], r["level"])], strict=True))
              for r in rows]  # fmt: skip
@@ -261,10 +284,11 @@ def build(sweep_dir: Path, out: Path, config: DictConfig) -> tuple[list[Path], l
                                        for j in jobs),
         "maps": {"replication": sorted({map_of(j) for j in jobs}
                                        & set(study.maps)),
-                 "factors": list(study.factor_maps)},
+                 "factors": list(study.factor_maps) if factors else []},
         "sweep_dir": str(Path(sweep_dir).resolve()),
     }  # fmt: skip
-    files.append(write_summary(out, rows, per_map, pooled, factors, table2, study, info))
+    files.append(write_summary(out, rows, per_map, pooled, factors, table2, study, info,
+                               confidence))  # fmt: skip
     files.append(write_readme(out, info))
     path = out / "run.json"
     path.write_text(json.dumps(info, indent=1) + "\n")

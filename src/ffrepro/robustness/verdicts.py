@@ -151,13 +151,16 @@ def judged(grouped: dict, metrics_cfg) -> tuple[dict, dict]:
 # --- counting (pure functions of verdicts) ---
 
 ROW_FIELDS = ("claim", "factor", "level", "n_maps", "n_agree", "n_partly", "n_disagree",
-              "n_not_measurable", "value", "low", "high")  # fmt: skip
+              "n_not_measurable", "agree_share_low", "agree_share_high", "disagree_share_low",
+              "disagree_share_high", "value", "low", "high")  # fmt: skip
 
 
-def count_rows(per_map: dict, pooled: dict, claims: tuple[str, ...]) -> list[dict]:
-    """One row per claim and group: on how many maps the claim got each level, and its key number
-    with its interval on the group's maps pooled. Groups in the order given; a claim no map of a
-    group could decide gets no row for it."""
+def count_rows(per_map: dict, pooled: dict, claims: tuple[str, ...],
+               confidence: float) -> list[dict]:  # fmt: skip
+    """One row per claim and group: on how many maps the claim got each level, the intervals for
+    the share of maps agreeing and disagreeing (Clopper-Pearson, ``confidence``: the maps are a
+    sample of the generator's), and its key number with its interval on the group's maps pooled.
+    Groups in the order given; a claim no map of a group could decide gets no row for it."""
     rows = []
     for claim in claims:
         for (factor, level), maps in per_map.items():
@@ -171,10 +174,21 @@ def count_rows(per_map: dict, pooled: dict, claims: tuple[str, ...]) -> list[dic
                 "n_agree": levels.count("agrees"), "n_partly": levels.count("partly"),
                 "n_disagree": levels.count("disagrees"),
                 "n_not_measurable": levels.count("not measurable"),
+                **share_intervals(levels, confidence),
                 "value": key.value if key else nan, "low": key.low if key else nan,
                 "high": key.high if key else nan,
             })  # fmt: skip
     return rows
+
+
+def share_intervals(levels: list[str], confidence: float) -> dict[str, float]:
+    """``agree_share_low`` ... ``disagree_share_high``: the Clopper-Pearson intervals for the
+    share of maps on which a claim agrees (disagrees), from its verdict levels on the maps."""
+    out = {}
+    for name, level in (("agree", "agrees"), ("disagree", "disagrees")):
+        low, high = m.clopper_pearson(levels.count(level), len(levels), confidence)
+        out |= {f"{name}_share_low": low, f"{name}_share_high": high}
+    return out
 
 
 def changes(per_map: dict, factor: Factor, claim: str) -> dict[str, list[tuple[int, str, str]]]:
