@@ -139,6 +139,7 @@ def _validate(cfg: DictConfig) -> None:
     _number(cfg, "metrics.bootstrap_seed", 0, 2**63 - 1, integer=True)
     _number(cfg, "report.fig9_episodes_per_period", 0, 100_000, integer=True)  # 0: no Fig. 9
     _bool(cfg, "report.job_figures")
+    name_inside(cfg, "report.name")
     if not isinstance(cfg.report.fig8_forms, ListConfig | list):
         raise ConfigError(
             f"report.fig8_forms={cfg.report.fig8_forms!r}: must be a list such as [none, eq15]"
@@ -275,3 +276,18 @@ def check_paths(cfg: DictConfig, report: bool = False) -> None:
         writable_folder(root, _from_env(root, "tracking.root", "FFREPRO_MLFLOW"))
     if report:
         writable_folder(cfg.report.dir, f"report.dir={cfg.report.dir}")
+        if cfg.report.name:
+            from ffrepro.folders import inside
+
+            inside(cfg.report.dir, cfg.report.name, "report.name")
+
+
+def name_inside(cfg: DictConfig, key: str) -> None:
+    """A config value naming a folder inside another (:func:`ffrepro.folders.unsafe_name`);
+    None (the default name) passes."""
+    from ffrepro.folders import unsafe_name
+
+    value = _get(cfg, key)
+    why = None if value is None else unsafe_name(str(value))
+    if why is not None:
+        raise ConfigError(f"{key}={str(value)!r}: {why}")

@@ -1,0 +1,92 @@
+"""Hostile inputs and faults, round 2 (issue 24): names that would lead outside ffrepro's folders,
+the reaping race, hangs, values whose arithmetic overflows, faults that left raw tracebacks."""
+
+import string
+from pathlib import Path
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from omegaconf import OmegaConf
+
+from ffrepro import folders
+from ffrepro.config import ConfigError, check_paths, validate
+from ffrepro.sweep import report_dir
+
+# --- 1. path traversal ---
+
+
+@pytest.mark.parametrize(
+    "name, message",
+    [
+        ("../../escape", "report.name='../../escape': must be a name inside the folder"),
+        ("a/../../b", "report.name='a/../../b': must be a name inside the folder"),
+        ("/abs/path", "report.name='/abs/path': is an absolute path"),
+        ("a\x00b", "report.name='a\\x00b': contains the control character '\\x00'"),
+        ("a\nb", "report.name='a\\nb': contains the control character '\\n'"),
+    ],
+)
+def test_a_report_name_that_leaves_report_dir_is_refused_in_one_line(make_cfg, name, message):
+    cfg = make_cfg()
+    cfg.report.name = name
+    with pytest.raises(ConfigError) as err:
+        validate(cfg)
+    assert str(err.value).startswith(message) and "\n" not in str(err.value)
+
+
+def test_a_nested_report_name_nests(tmp_path):
+    cfg = OmegaConf.create({"report": {"dir": str(tmp_path / "reports"), "name": "a/b/c"}})
+    assert report_dir(cfg, tmp_path / "multirun/x/y") == tmp_path / "reports/a/b/c"
+    cfg.report.name = None  # the default: the sweep folder's last two parts
+    assert report_dir(cfg, tmp_path / "multirun/x/y") == tmp_path / "reports/x_y"
+
+
+def test_a_link_out_of_report_dir_is_refused(tmp_path):
+    (tmp_path / "reports").mkdir()
+    (tmp_path / "reports/out").symlink_to(tmp_path)
+    cfg = OmegaConf.create({"report": {"dir": str(tmp_path / "reports"), "name": "out/x"}})
+    with pytest.raises(ConfigError, match="^report.name='out/x': leads outside"):
+        report_dir(cfg, tmp_path / "multirun/x/y")
+
+
+NAMES = st.lists(
+    st.one_of(st.sampled_from(["..", ".", "", "/", "~", "a", "\x00", "\n", "\x7f"]),
+              st.text(string.printable, max_size=4)),
+    max_size=6,
+).map("".join)  # fmt: skip
+
+
+@settings(max_examples=300, deadline=None)
+@given(name=NAMES)
+def test_no_report_name_lands_outside_report_dir(tmp_path_factory, name):
+    root = tmp_path_factory.getbasetemp() / "hyp" / "reports"
+    cfg = OmegaConf.create({"report": {"dir": str(root), "name": name}})
+    try:
+        out = report_dir(cfg, Path("/multirun/x/y"))
+    except ConfigError as err:
+        assert str(err).startswith("report.name=") and "\n" not in str(err)
+        return
+    assert out.resolve().is_relative_to(root.resolve())
+    assert "\x00" not in str(out)
+
+
+def test_check_paths_refuses_a_report_name_outside_before_writing(tmp_path, monkeypatch):
+    from ffrepro import tracking
+
+    monkeypatch.setattr(tracking, "USER_URI", None)
+    cfg = OmegaConf.create({
+        "paths": {"store": str(tmp_path / "store")}, "tracking": {"root": str(tmp_path / "ml")},
+        "report": {"dir": str(tmp_path / "reports"), "name": "../escape"},
+    })  # fmt: skip
+    with pytest.raises(ConfigError, match="^report.name='../escape'"):
+        check_paths(cfg, report=True)
+    assert not (tmp_path / "escape").exists()
+
+
+@pytest.mark.parametrize("subdir", ["../x${hydra.job.num}", "/tmp/x", "a/../.."])
+def test_a_job_folder_outside_its_sweep_folder_is_refused(tmp_path, subdir):
+    why = folders.unsafe_name(subdir)
+    assert why is not None
+    with pytest.raises(ConfigError, match="^hydra.sweep.subdir="):
+        folders.inside(tmp_path, subdir, "hydra.sweep.subdir")
+    assert folders.unsafe_name("${hydra.job.num}") is None
