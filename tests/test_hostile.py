@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from omegaconf import OmegaConf
 
-from ffrepro import folders
+from ffrepro import folders, tracking
 from ffrepro.config import ConfigError, check_paths, validate
 from ffrepro.sweep import report_dir
 
@@ -90,3 +90,29 @@ def test_a_job_folder_outside_its_sweep_folder_is_refused(tmp_path, subdir):
     with pytest.raises(ConfigError, match="^hydra.sweep.subdir="):
         folders.inside(tmp_path, subdir, "hydra.sweep.subdir")
     assert folders.unsafe_name("${hydra.job.num}") is None
+
+
+# --- 2. the reaping race ---
+
+
+@pytest.mark.skipif(bool(tracking.USER_URI), reason="MLFLOW_TRACKING_URI set by the user")
+def test_a_run_that_finishes_while_its_process_is_checked_is_not_reaped(tmp_path, monkeypatch):
+    """The race of issue 24 forced: between the search for RUNNING runs and the write, the run's
+    own process ends it FINISHED and exits. Only a run still RUNNING at the write is reaped."""
+    from mlflow.tracking import MlflowClient
+
+    experiment_id = tracking.setup(OmegaConf.create({"root": str(tmp_path), "experiment": "r"}))
+    client = MlflowClient()
+    dead = {"host": tracking.socket.gethostname(), "pid": "999999999", "process": ""}
+    finished = client.create_run(experiment_id, tags=dead).info.run_id
+    left = client.create_run(experiment_id, tags=dead).info.run_id
+
+    def gone(pid, key):  # the hook between list and write: one run ends, then its process
+        if client.get_run(finished).info.status == "RUNNING":
+            client.set_terminated(finished, tracking.FINISHED)
+        return True
+
+    monkeypatch.setattr(tracking, "_gone", gone)
+    assert tracking.reap_dead_runs(client, experiment_id) == [left]
+    assert client.get_run(finished).info.status == tracking.FINISHED
+    assert client.get_run(left).info.status == tracking.KILLED

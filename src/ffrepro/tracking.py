@@ -460,7 +460,8 @@ def reap_dead_runs(client: MlflowClient, experiment_id: str) -> list[str]:
         pid = run.data.tags.get("pid", "")
         if not pid.isdigit() or not _gone(int(pid), run.data.tags.get("process", "")):
             continue
-        client.set_terminated(run.info.run_id, KILLED)
+        if not _kill_if_running(client, run.info.run_id):
+            continue  # its process ended it (FINISHED, FAILED) after the search: leave it so
         reaped.append(run.info.run_id)
         print(
             f"ffrepro: MLflow run {run.info.run_name} ({run.info.run_id}) was left RUNNING by "
@@ -468,6 +469,17 @@ def reap_dead_runs(client: MlflowClient, experiment_id: str) -> list[str]:
             file=sys.stderr,
         )
     return reaped
+
+
+def _kill_if_running(client: MlflowClient, run_id: str) -> bool:
+    """End ``run_id`` KILLED if it is still RUNNING now, read afresh under the store's lock (so
+    that two reapers do not both write). Called once its process is gone: nothing else ends it
+    after this read."""
+    with _store_lock(_mlflow().get_tracking_uri()):
+        if client.get_run(run_id).info.status != "RUNNING":
+            return False
+        client.set_terminated(run_id, KILLED)
+    return True
 
 
 #: Runs this process opened and has not ended: run id -> tracking URI.
