@@ -461,13 +461,16 @@ def test_a_worker_that_dies_fails_its_job_in_one_line_and_the_others_finish(tmp_
 @pytest.mark.slow
 @pytest.mark.parametrize("n_jobs, shown", [("0", "0"), ("two", "'two'")])
 def test_a_bad_number_of_workers_fails_the_sweep_in_one_line(tmp_path, n_jobs, shown):
+    started = time.perf_counter()
     out = ffrepro("-m", *TINY, f"hydra.launcher.n_jobs={n_jobs}", cwd=tmp_path, check=False)
+    elapsed = time.perf_counter() - started
     assert out.returncode == 2 and "Traceback" not in out.stderr
     lines = our_lines(out.stderr)
     assert len(lines) == 1 and lines[0].startswith(
         f"ffrepro: invalid config: hydra.launcher.n_jobs={shown}: must be an integer >= 1"
     ), out.stderr
-    assert [r["status"] for r in runs(tmp_path)] == ["FAILED"]  # the sweep's parent, no job
+    assert runs(tmp_path) == []  # refused before the fork server and the sweep's parent run
+    assert elapsed < 20  # (5-8 s; 22-25 s when the fork server started first)
 
 
 # --- 4. an unreachable tracking server ---

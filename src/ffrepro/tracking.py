@@ -510,8 +510,8 @@ def note_killed_job_runs(sweep_dir: str | Path, experiment_name: str) -> None:
         query = f"tags.mlflow.parentRunId = '{parent}'"
         found = client.search_runs([experiment.experiment_id], query, max_results=1000)
         for run in reversed(found):  # (search_runs gives the newest first: the oldest first here)
-            if run.info.status == "RUNNING":
-                client.set_terminated(run.info.run_id, KILLED)
+            if run.info.status == "RUNNING" and not _kill_if_running(client, run.info.run_id):
+                continue  # it ended meanwhile
             if run.info.status in (KILLED, "RUNNING"):
                 _KILLED.append(run.info.run_id)
     except Exception as err:  # the store may be what failed: the line says what it can

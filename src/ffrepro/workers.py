@@ -14,6 +14,7 @@ are spawned.
 from __future__ import annotations
 
 import multiprocessing
+import sys
 
 from omegaconf import DictConfig
 
@@ -29,10 +30,22 @@ def context():
     return ctx
 
 
+def bad_n_jobs(n_jobs) -> str | None:
+    """Why ``hydra.launcher.n_jobs`` cannot be used, or None."""
+    if isinstance(n_jobs, int) and not isinstance(n_jobs, bool) and (n_jobs >= 1 or n_jobs == -1):
+        return None
+    return f"hydra.launcher.n_jobs={n_jobs!r}: must be an integer >= 1 (or -1: one per core)"
+
+
 def start_early(config: DictConfig) -> None:
-    """Start the fork server now, when ``config`` runs its jobs in the parallel launcher."""
+    """Start the fork server now, when ``config`` runs its jobs in the parallel launcher (a bad
+    ``n_jobs`` stops the sweep in one line first, before the seconds of the server's imports)."""
     if config.hydra.launcher.get("_target_") != LAUNCHER:
         return
+    why = bad_n_jobs(config.hydra.launcher.get("n_jobs"))
+    if why is not None:
+        print(f"ffrepro: invalid config: {why}", file=sys.stderr)
+        sys.exit(2)
     if context().get_start_method() == "forkserver":
         from multiprocessing import forkserver
 

@@ -45,6 +45,8 @@ from hydra.plugins.launcher import Launcher
 from hydra.types import HydraContext, TaskFunction
 from omegaconf import DictConfig
 
+from ffrepro.workers import bad_n_jobs
+
 log = logging.getLogger(__name__)
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -72,11 +74,11 @@ class ParallelLauncher(Launcher):
         setup_globals()
         assert self.config is not None and self.hydra_context is not None
         n_jobs = self.n_jobs
-        if not isinstance(n_jobs, int) or isinstance(n_jobs, bool) or n_jobs < 1 and n_jobs != -1:
+        why = bad_n_jobs(n_jobs)  # (the sweep's callback checks it first: without it, here)
+        if why is not None:
             from ffrepro.sweep import fail_sweep
 
-            print(f"ffrepro: invalid config: hydra.launcher.n_jobs={n_jobs!r}: must be an "
-                  "integer >= 1 (or -1: one per core)", file=sys.stderr)  # fmt: skip
+            print(f"ffrepro: invalid config: {why}", file=sys.stderr)
             fail_sweep(self.config.hydra.sweep.dir, self.config.tracking)
             sys.exit(2)
         if n_jobs == -1:
