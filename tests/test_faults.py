@@ -477,18 +477,24 @@ def test_a_bad_number_of_workers_fails_the_sweep_in_one_line(tmp_path, n_jobs, s
 
 
 class _Quiet(http.server.BaseHTTPRequestHandler):
+    """MLflow's answer to an experiment it does not have: a 404 whose body is its JSON error."""
+
     def do_GET(self):
-        self.send_error(404)
+        body = b'{"error_code": "RESOURCE_DOES_NOT_EXIST", "message": "no such experiment"}'
+        self.send_response(404)
+        self.send_header("Content-Length", str(len(body)))
+        self.end_headers()
+        self.wfile.write(body)
 
     def log_message(self, *args):
         pass
 
 
-def test_a_server_that_answers_at_all_is_reachable():
+def test_a_server_that_answers_mlflows_json_is_reachable():
     server = http.server.HTTPServer(("127.0.0.1", 0), _Quiet)
     threading.Thread(target=server.serve_forever, daemon=True).start()
     try:
-        tracking.check_reachable(f"http://127.0.0.1:{server.server_port}")  # a 404 answers
+        tracking.check_reachable(f"http://127.0.0.1:{server.server_port}")  # its 404 answers
     finally:
         server.shutdown()
 

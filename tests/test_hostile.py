@@ -1,7 +1,13 @@
 """Hostile inputs and faults, round 2 (issue 24): names that would lead outside ffrepro's folders,
 the reaping race, hangs, values whose arithmetic overflows, faults that left raw tracebacks."""
 
+import http.server
+import os
 import string
+import subprocess
+import sys
+import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -12,6 +18,7 @@ from omegaconf import OmegaConf
 from ffrepro import folders, tracking
 from ffrepro.config import ConfigError, check_paths, validate
 from ffrepro.sweep import report_dir
+from test_faults import TINY, clean_env, ffrepro, our_lines
 
 # --- 1. path traversal ---
 
@@ -116,3 +123,97 @@ def test_a_run_that_finishes_while_its_process_is_checked_is_not_reaped(tmp_path
     assert tracking.reap_dead_runs(client, experiment_id) == [left]
     assert client.get_run(finished).info.status == tracking.FINISHED
     assert client.get_run(left).info.status == tracking.KILLED
+
+
+# --- 3. hangs: a server that answers /health and stalls the API; an HTML 404 (5.) ---
+
+
+class _Stalling(http.server.BaseHTTPRequestHandler):
+    """``/health`` answers at once; the API never does (until the test ends), or answers an
+    HTML 404 (a web server that is not MLflow's)."""
+
+    release = threading.Event()
+    html = False
+
+    def do_GET(self):
+        if self.path == "/health":
+            self._send(200, b"OK")
+        elif self.html:
+            self.send_error(404)  # (http.server's HTML page)
+        else:
+            self.release.wait(120)
+
+    def _send(self, status, body):
+        self.send_response(status)
+        self.send_header("Content-Length", str(len(body)))
+        self.end_headers()
+        self.wfile.write(body)
+
+    def log_message(self, *args):
+        pass
+
+
+@pytest.fixture
+def stalling_server():
+    """``serve(html=False)``: the URI of such a server on 127.0.0.1."""
+    servers = []
+
+    def serve(html=False):
+        handler = type("Handler", (_Stalling,), {"html": html, "release": threading.Event()})
+        server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
+        server.daemon_threads = True
+        threading.Thread(target=server.serve_forever, daemon=True).start()
+        servers.append(server)
+        return f"http://127.0.0.1:{server.server_port}"
+
+    yield serve
+    for server in servers:
+        server.RequestHandlerClass.release.set()
+        server.shutdown()
+
+
+def test_a_server_whose_api_stalls_fails_within_the_timeout(stalling_server):
+    uri = stalling_server()
+    started = time.perf_counter()
+    with pytest.raises(tracking.TrackingError, match=f"^MLFLOW_TRACKING_URI={uri}: no MLflow"):
+        tracking.check_reachable(uri, 1.0)
+    assert time.perf_counter() - started < 5
+
+
+def test_a_server_answering_html_404s_is_refused_in_one_line(stalling_server):
+    uri = stalling_server(html=True)
+    with pytest.raises(tracking.TrackingError) as err:
+        tracking.check_reachable(uri, 1.0)
+    message = str(err.value)
+    assert message.startswith(f"MLFLOW_TRACKING_URI={uri}: this is not an MLflow tracking server")
+    assert "HTTP 404" in message and "<" not in message and "\n" not in message
+
+
+def test_mlflows_http_calls_are_bounded_unless_the_environment_says_otherwise():
+    out = subprocess.run(
+        [sys.executable, "-c", "import os, ffrepro.tracking; print("
+         "os.environ['MLFLOW_HTTP_REQUEST_TIMEOUT'], os.environ['MLFLOW_HTTP_REQUEST_MAX_RETRIES'])"],
+        env={k: v for k, v in os.environ.items() if not k.startswith("MLFLOW_HTTP")}
+        | {"MLFLOW_HTTP_REQUEST_MAX_RETRIES": "5"},
+        capture_output=True, text=True, check=True,
+    )  # fmt: skip
+    timeout, retries = out.stdout.split()
+    assert retries == "5"  # the user's own setting wins
+    assert 0 < float(timeout) <= 15  # MLflow's default is 120 s a try
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("html", [False, True])
+def test_the_cli_stops_before_any_compute_on_a_stalled_or_foreign_server(
+    tmp_path, stalling_server, html
+):
+    uri = stalling_server(html=html)
+    started = time.perf_counter()
+    out = ffrepro("-m", *TINY, cwd=tmp_path, check=False,
+                  env=clean_env(MLFLOW_TRACKING_URI=uri))  # fmt: skip
+    assert time.perf_counter() - started < 30
+    assert out.returncode == 1 and "Traceback" not in out.stderr
+    lines = our_lines(out.stderr)
+    assert len(lines) == 1 and lines[0].startswith(f"ffrepro: MLFLOW_TRACKING_URI={uri}: ")
+    assert "<" not in lines[0]
+    assert not (tmp_path / ".ffrepro").exists() and not (tmp_path / "multirun").exists()

@@ -107,6 +107,11 @@ class SweepCallback(Callback):
         return build_and_log(config, sweep_dir, run_id)
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
+        try:  # a stalled or foreign server: one line at once, before the fork server's imports
+            tracking.check_reachable(tracking.USER_URI or "")
+        except tracking.TrackingError as err:
+            print(f"ffrepro: {err}", file=sys.stderr)
+            sys.exit(1)
         workers.start_early(config)  # (it imports while this process opens the parent run)
         _hydra_config(config)
         try:  # Hydra turns a callback's exception into a warning and launches the jobs anyway

@@ -65,6 +65,17 @@ PACKAGES = (
 # The user's own store, read once: mlflow.set_tracking_uri() exports MLFLOW_TRACKING_URI itself.
 USER_URI = os.environ.get("MLFLOW_TRACKING_URI")
 
+#: Bounds on MLflow's HTTP calls to a tracking server, unless the environment sets them: MLflow's
+#: own (120 s a try, 7 retries with backoff) let a stalled server hang a job for over 15 minutes.
+#: With these a call gives up within about a minute (3 tries of 15 s, backoff 1 s and 2 s).
+HTTP_BOUNDS = {
+    "MLFLOW_HTTP_REQUEST_TIMEOUT": "15",
+    "MLFLOW_HTTP_REQUEST_MAX_RETRIES": "2",
+    "MLFLOW_HTTP_REQUEST_BACKOFF_FACTOR": "1",
+}
+for _name, _value in HTTP_BOUNDS.items():
+    os.environ.setdefault(_name, _value)  # (read by MLflow at each call)
+
 
 class TrackingError(RuntimeError):
     """The MLflow store cannot be used; ``str()`` is one line naming the setting at fault."""
@@ -388,22 +399,43 @@ def _store_lock(uri: str):
         yield
 
 
+#: A cheap call of the tracking API that :func:`check_reachable` makes (any experiment name).
+PROBE = "/api/2.0/mlflow/experiments/get-by-name?experiment_name=Default"
+
+
 def check_reachable(uri: str, timeout: float = 5.0) -> None:
     """Raise :class:`TrackingError` (one line) when an ``http(s)`` tracking URI does not answer
-    within ``timeout`` seconds (MLflow's own client would retry for minutes). Any HTTP answer,
-    an error status included, counts as reachable."""
+    MLflow's API within ``timeout`` seconds (MLflow's own client would retry for minutes; a
+    server may answer ``/health`` and stall the API), or answers what no MLflow server does (an
+    HTML 404). An MLflow error in JSON, or a refusal for want of credentials (401, 403), counts
+    as an answer: MLflow's client says what is wrong then."""
     if not uri.startswith(("http://", "https://")):
         return
     try:
-        urllib.request.urlopen(uri.rstrip("/") + "/health", timeout=timeout).close()
-    except urllib.error.HTTPError:
-        return
+        with urllib.request.urlopen(uri.rstrip("/") + PROBE, timeout=timeout) as answer:
+            status, body = answer.status, answer.read(65536)
+    except urllib.error.HTTPError as err:
+        status, body = err.code, err.read(65536)
     except (OSError, ValueError) as err:
         reason = getattr(err, "reason", None) or err
         raise TrackingError(
             f"MLFLOW_TRACKING_URI={uri}: no MLflow server answers there ({reason}); start it "
             "(mlflow server ...) or unset MLFLOW_TRACKING_URI to use the embedded store"
         ) from None
+    if status in (401, 403) or _mlflow_json(body):
+        return
+    raise TrackingError(
+        f"MLFLOW_TRACKING_URI={uri}: this is not an MLflow tracking server (HTTP {status} for "
+        f"{PROBE.split('?')[0]}, not MLflow's JSON); check the address and port"
+    )
+
+
+def _mlflow_json(body: bytes) -> bool:
+    """Whether ``body`` is a JSON object, as every answer of MLflow's API is."""
+    try:
+        return isinstance(json.loads(body), dict)
+    except ValueError:
+        return False
 
 
 def _process_key(pid: int) -> str | None:
