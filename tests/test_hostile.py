@@ -1,6 +1,7 @@
 """Hostile inputs and faults, round 2 (issue 24): names that would lead outside ffrepro's folders,
 the reaping race, hangs, values whose arithmetic overflows, faults that left raw tracebacks."""
 
+import contextlib
 import http.server
 import os
 import string
@@ -15,7 +16,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from omegaconf import OmegaConf
 
-from ffrepro import folders, tracking
+from ffrepro import folders, memory, tracking
 from ffrepro.config import ConfigError, check_paths, validate
 from ffrepro.sweep import report_dir
 from test_faults import TINY, clean_env, ffrepro, our_lines
@@ -217,3 +218,100 @@ def test_the_cli_stops_before_any_compute_on_a_stalled_or_foreign_server(
     assert len(lines) == 1 and lines[0].startswith(f"ffrepro: MLFLOW_TRACKING_URI={uri}: ")
     assert "<" not in lines[0]
     assert not (tmp_path / ".ffrepro").exists() and not (tmp_path / "multirun").exists()
+
+
+# --- 3. counts with an upper bound; the memory a job needs ---
+
+
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        ("tests=1000000000000", "tests=1000000000000: must be at most 10000"),
+        ("curriculum.tasks=1000000000", "curriculum.tasks=1000000000: must be at most 100000"),
+        ("model.given_model_samples=1000000000000", "model.given_model_samples=1000000000000: "
+         "must be at most 1e+06"),
+        ("env.max_episode_steps=1000000000000", "env.max_episode_steps=1000000000000: must be"),
+        ("model.hidden=1000000000000", "model.hidden=1000000000000: must be at most 1000"),
+        ("model.buffer_size=1000000000000", "model.buffer_size=1000000000000: must be at most"),
+        ("model.epochs=1000000000000", "model.epochs=1000000000000: must be at most"),
+        ("curriculum.n_e=1000000000000", "curriculum.n_e=1000000000000: must be at most"),
+        ("schedule.periods=[[0,1000000000000]]", "schedule.periods[0]: episodes 1000000000000 "
+         "must be at most"),
+        # 4. values whose arithmetic overflows
+        ("qlearning.q_init=1e308", "qlearning.q_init=1e+308: must be at most in magnitude 1e+06"),
+        ("env.rewards.goal=1e308", "env.rewards.goal=1e+308: must be at most in magnitude"),
+        ("shield.feedback_shield=-1e308", "shield.feedback_shield=-1e+308: must be at most in"),
+        ("model.learning_rate=1e12", "model.learning_rate=1000000000000.0: must be at most in"),
+        ("curriculum.enabled=maybe", "curriculum.enabled='maybe': must be true or false"),
+        ("curriculum.dense_scale=-1", "curriculum.dense_scale=-1: must be a finite number in"),
+    ],
+)
+def test_a_count_or_value_beyond_its_bound_is_refused_in_one_line(make_cfg, override, message):
+    with pytest.raises(ConfigError) as err:
+        validate(make_cfg(override))
+    assert str(err.value).startswith(message) and "\n" not in str(err.value), str(err.value)
+
+
+def test_the_memory_estimate_grows_with_the_counts_by_the_bytes_they_allocate(make_cfg):
+    """Hand-worked: one test more adds that test's arrays; episodes add records per lane."""
+    cfg = make_cfg("curriculum=off", "agent=all")  # 4 variants, 6000 pretraining episodes
+    one, two = memory.job_bytes(cfg, 100), None
+    cfg.tests = cfg.tests + 1
+    two = memory.job_bytes(cfg, 100)
+    per_test = (41 * 100 + 25 * 6000 + 48 * 1000) + 4 * (46 * 100 + 6 * 1000 + 2 * 74 * 2100)
+    assert two - one == per_test
+
+
+def test_a_job_needing_more_memory_than_the_machine_is_refused_with_the_estimate(
+    make_cfg, monkeypatch
+):
+    cfg = make_cfg("env=lake12", "tests=10000", "model.given_model_samples=1000000")
+    monkeypatch.setattr(memory, "machine_bytes", lambda: 2 * 2**30)
+    with pytest.raises(ConfigError) as err:
+        validate(cfg)
+    need = memory.job_bytes(cfg, 144)
+    assert str(err.value).startswith(f"the job needs about {memory.gib(need)} of memory")
+    assert "more than this machine has (2.0 GiB)" in str(err.value)
+    validate(make_cfg("env=lake12"))  # the defaults fit
+    assert memory.job_bytes(make_cfg(), 10_000) < 2 * 2**30
+
+
+# --- 4. and 5.: empty settings, a read-only store with a generated map ---
+
+
+def test_an_empty_store_or_experiment_is_refused_not_taken_for_the_working_directory(
+    tmp_path, monkeypatch
+):
+    monkeypatch.setattr(tracking, "USER_URI", None)
+    monkeypatch.setenv("FFREPRO_STORE", "")
+    cfg = OmegaConf.create({"paths": {"store": ""}, "tracking": {"root": str(tmp_path / "ml")},
+                            "report": {"dir": str(tmp_path / "reports"), "name": None}})  # fmt: skip
+    with pytest.raises(ConfigError, match=r"^FFREPRO_STORE= \(paths.store\): is empty"):
+        check_paths(cfg)
+    with pytest.raises(tracking.TrackingError, match="^tracking.experiment='': must be a name"):
+        tracking.setup(OmegaConf.create({"root": str(tmp_path / "ml"), "experiment": ""}))
+    assert not (tmp_path / "ml").exists()
+
+
+@contextlib.contextmanager
+def small_filesystem(path: Path, options: str):
+    """A tmpfs mounted at ``path`` with ``options`` (``ro``, ``size=64k``: a full disk) when this
+    process may mount (root); else the test is skipped."""
+    path.mkdir(parents=True, exist_ok=True)
+    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(path)],
+                             capture_output=True).returncode == 0  # fmt: skip
+    if not mounted:
+        pytest.skip("cannot mount a tmpfs here (needs root)")
+    try:
+        yield path
+    finally:
+        subprocess.run(["umount", str(path)], check=True)
+
+
+def test_a_read_only_store_with_a_generated_map_is_named_before_the_map_is_cached(
+    make_cfg, tmp_path
+):
+    with small_filesystem(tmp_path / "store", "ro,size=1m") as store:
+        with pytest.raises(ConfigError) as err:
+            validate(make_cfg("env=generated", "env.generator.size=12", f"paths.store={store}"))
+    assert str(err.value).startswith(f"paths.store={store}: cannot write there (Read-only")

@@ -66,6 +66,7 @@ def validate(cfg: DictConfig) -> None:
 
 def _validate(cfg: DictConfig) -> None:
     unknown_keys(cfg)
+    bounded(cfg)
     if cfg.stage not in STAGES:
         raise ConfigError(f"stage={cfg.stage!r}: allowed stages are {', '.join(STAGES)}")
     inf = float("inf")
@@ -98,6 +99,7 @@ def _validate(cfg: DictConfig) -> None:
         _number(cfg, f"model.{key}", 1, inf, integer=True)
     _number(cfg, "model.learning_rate", 0.0, inf, low_open=True)
     c = cfg.curriculum
+    _bool(cfg, "curriculum.enabled")
     _number(cfg, "curriculum.epsilon", 0.0, 1.0)
     _number(cfg, "curriculum.epsilon_decay", 0.0, 1.0)
     if c.dense_reward not in DENSE_REWARDS:
@@ -131,8 +133,7 @@ def _validate(cfg: DictConfig) -> None:
             f"qlearning.shield_aware_bootstrap="
             f"{cfg.qlearning.shield_aware_bootstrap!r}: must be true or false"
         )
-    if not c.enabled:
-        _number(cfg, "curriculum.dense_scale", 0.0, inf)
+    _number(cfg, "curriculum.dense_scale", 0.0, inf)  # (with CL on too: a dense reward may be)
     _number(cfg, "metrics.convergence_window", 1, inf, integer=True)
     _number(cfg, "metrics.bootstrap_resamples", 10, 10**7, integer=True)
     _number(cfg, "metrics.confidence", 0.0, 1.0, low_open=True)
@@ -169,12 +170,15 @@ def _validate(cfg: DictConfig) -> None:
         if isinstance(holes, bool) or not isinstance(holes, int | float) or not 0 <= holes < 0.5:
             raise ConfigError(f"env.generator.holes={holes!r}: must be a number in [0, 0.5)")
         _number(cfg, "env.generator.seed", 0, 2**63 - 1, integer=True)
+        store = cfg.paths.store  # (its map cache is written next, before check_paths)
+        writable_folder(store, _from_env(store, "paths.store", "FFREPRO_STORE"))
     try:
-        lake_map(cfg)  # a generated map is made (and cached) here
+        desc = lake_map(cfg)  # a generated map is made (and cached) here
     except MapError as err:
         raise ConfigError(f"env.map={cfg.env.map!r}: {err}") from None
     except RuntimeError as err:  # the generator found no valid map
         raise ConfigError(f"env.generator: {err}") from None
+    enough_memory(cfg, len(desc) * len(desc[0]))
 
 
 # --- keys nobody reads, and the folders the run writes to ---
@@ -246,7 +250,7 @@ def unknown_keys(cfg: DictConfig) -> None:
 def _from_env(value, key: str, env: str) -> str:
     """``key=value``, or ``ENV=value (key)`` when the value is the environment variable's."""
     from_env = os.environ.get(env)
-    if from_env and Path(from_env).expanduser() == Path(str(value)).expanduser():
+    if from_env is not None and Path(from_env).expanduser() == Path(str(value)).expanduser():
         return f"{env}={value} ({key})"
     return f"{key}={value}"
 
@@ -255,6 +259,8 @@ def writable_folder(path, setting: str) -> None:
     """Make the folder ``path`` if needed and check that files can be written in it; else
     :class:`ConfigError` naming ``setting``."""
     folder = Path(str(path)).expanduser()
+    if not str(path).strip():  # (Path('') is the working directory)
+        raise ConfigError(f"{setting}: is empty; give a folder, or unset it for the default")
     if folder.exists() and not folder.is_dir():
         raise ConfigError(f"{setting}: is a file, not a folder")
     try:
@@ -276,7 +282,7 @@ def check_paths(cfg: DictConfig, report: bool = False) -> None:
         writable_folder(root, _from_env(root, "tracking.root", "FFREPRO_MLFLOW"))
     if report:
         writable_folder(cfg.report.dir, f"report.dir={cfg.report.dir}")
-        if cfg.report.name:
+        if cfg.report.get("name"):
             from ffrepro.folders import inside
 
             inside(cfg.report.dir, cfg.report.name, "report.name")
@@ -291,3 +297,69 @@ def name_inside(cfg: DictConfig, key: str) -> None:
     why = None if value is None else unsafe_name(str(value))
     if why is not None:
         raise ConfigError(f"{key}={str(value)!r}: {why}")
+
+
+# --- upper bounds (issue 24): counts that would hang or exhaust memory, values that overflow ---
+
+#: Counts: far above any use (the paper's values are 1-3 orders of magnitude below), below what
+#: would run for days or allocate more than a machine has before any output.
+MOST = {
+    "tests": 10_000,
+    "env.max_episode_steps": 10**6,
+    "qlearning.num_envs": 4096,
+    "fear_field.n_steps": 10**9,
+    "tracking.episodes_per_point": 10**7,
+    "model.hidden": 1000,
+    "model.batch_size": 10**5,
+    "model.epochs": 10**5,
+    "model.buffer_size": 10**6,
+    "model.n_dataset": 10**6,
+    "model.given_model_samples": 10**6,
+    "curriculum.n_e": 10**6,
+    "curriculum.tasks": 10**5,
+    "curriculum.episodes_after": 10**7,
+    "curriculum.episodes": 10**7,
+    "metrics.convergence_window": 10**6,
+}
+#: Values whose size enters the Q-values, the shield's feedback or the model's steps: at most
+#: this large in magnitude, so that every sum and product of a run stays finite (a reward of
+#: 1e308 made the Q-tables inf and NaN).
+LARGEST = {
+    "qlearning.q_init": 1e6,
+    "env.rewards.step": 1e6,
+    "env.rewards.wall": 1e6,
+    "env.rewards.hole": 1e6,
+    "env.rewards.goal": 1e6,
+    "shield.feedback_shield": 1e6,
+    "shield.feedback_fear_field": 1e6,
+    "curriculum.dense_scale": 1e6,
+    "fear_field.lambda_bar": 1e6,
+    "fear_field.safety_factor": 1e6,
+    "model.learning_rate": 1.0,  # (Adam's step: larger ones overflow the model's float32)
+}
+
+
+def bounded(cfg: DictConfig) -> None:
+    """Refuse a number above its bound in :data:`MOST` or :data:`LARGEST` (their types and lower
+    bounds are checked with the key)."""
+    for table, what in ((MOST, "at most"), (LARGEST, "at most in magnitude")):
+        for key, most in table.items():
+            value = OmegaConf.select(cfg, key, default=None)
+            number = isinstance(value, int | float) and not isinstance(value, bool)
+            if number and math.isfinite(value) and abs(value) > most:
+                raise ConfigError(f"{key}={value!r}: must be {what} {most:g}")
+
+
+def enough_memory(cfg: DictConfig, n_states: int) -> None:
+    """Refuse a job whose arrays (:func:`ffrepro.memory.job_bytes`) need more memory than this
+    machine has, saying how much."""
+    from ffrepro.memory import gib, job_bytes, machine_bytes
+
+    need, have = job_bytes(cfg, n_states), machine_bytes()
+    if need > have:
+        raise ConfigError(
+            f"the job needs about {gib(need)} of memory (tests={cfg.tests}, "
+            f"{len(cfg.agent.variants)} variants, {n_states} states, schedule and pretraining "
+            f"episodes, model buffers), more than this machine has ({gib(have)}): lower tests "
+            "or the counts, or run it on a larger machine"
+        )

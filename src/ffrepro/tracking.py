@@ -125,6 +125,9 @@ def setup(tracking: DictConfig) -> str:
     Raises :class:`TrackingError` when the store cannot be used. Runs that dead processes of
     this host left RUNNING are marked KILLED here.
     """
+    name = tracking.experiment
+    if not isinstance(name, str) or not name.strip():
+        raise TrackingError(f"tracking.experiment={name!r}: must be a name (not empty)")
     uri = tracking_uri(tracking.root)
     check_reachable(uri)
     _mlflow().set_tracking_uri(uri)

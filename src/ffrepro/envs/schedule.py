@@ -12,6 +12,7 @@ import numpy as np
 
 from ffrepro.envs.lake import MAX_SLIP
 
+MOST_EPISODES = 10**7  # a period's episodes (issue 24: a bound, far above any use)
 SLIP_NAMES = ("non-slippery", "slightly slippery", "slippery", "severely slippery")
 
 
@@ -43,6 +44,10 @@ class Schedule:
                 )
             if not _whole(episodes) or episodes < 1:
                 raise ValueError(f"schedule.periods[{i}]: episodes {episodes!r} must be >= 1")
+            if episodes > MOST_EPISODES:
+                raise ValueError(
+                    f"schedule.periods[{i}]: episodes {episodes!r} must be at most {MOST_EPISODES}"
+                )
         periods = [tuple(p) for p in periods]
         self.periods: list[tuple[int, int]] = [(int(s), int(e)) for s, e in periods]
 
