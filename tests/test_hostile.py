@@ -11,6 +11,7 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -18,6 +19,7 @@ from omegaconf import OmegaConf
 
 from ffrepro import folders, memory, tracking
 from ffrepro.config import ConfigError, check_paths, validate
+from ffrepro.store import NotFinite, finite
 from ffrepro.sweep import report_dir
 from test_faults import TINY, clean_env, ffrepro, our_lines
 
@@ -315,3 +317,12 @@ def test_a_read_only_store_with_a_generated_map_is_named_before_the_map_is_cache
         with pytest.raises(ConfigError) as err:
             validate(make_cfg("env=generated", "env.generator.size=12", f"paths.store={store}"))
     assert str(err.value).startswith(f"paths.store={store}: cannot write there (Read-only")
+
+
+def test_a_result_with_inf_or_nan_is_refused_before_it_is_stored(tmp_path):
+    good = {"q": np.zeros((2, 3)), "visits": np.arange(3)}
+    assert finite(good, "pretraining") is good
+    bad = {"q": np.array([[0.0, np.inf], [np.nan, 1.0]]), "visits": np.arange(3)}
+    with pytest.raises(NotFinite) as err:
+        finite(bad, "pretraining")
+    assert str(err.value).startswith("the pretraining has 2 non-finite values (inf or NaN) in 'q'")

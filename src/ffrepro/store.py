@@ -171,3 +171,21 @@ class Store:
         meta_text = json.dumps(meta, indent=1, sort_keys=True, default=str)
         write_text(path.with_suffix(".json"), meta_text)
         return write_npz(path, arrays, compress=False)  # (zlib: 0.3-0.6 s an entry)
+
+
+class NotFinite(ValueError):
+    """A result with inf or NaN in it; ``str()`` names the result and the array."""
+
+
+def finite(arrays: dict[str, np.ndarray], what: str) -> dict[str, np.ndarray]:
+    """``arrays``, checked to hold only finite numbers before they are stored (a later job would
+    trust them); else :class:`NotFinite` in one line."""
+    for name, value in arrays.items():
+        value = np.asarray(value)
+        if value.dtype.kind in "fc" and not np.isfinite(value).all():
+            bad = int(value.size - np.isfinite(value).sum())
+            raise NotFinite(
+                f"the {what} has {bad} non-finite values (inf or NaN) in {name!r}: a setting "
+                "makes its arithmetic overflow; nothing stored"
+            )
+    return arrays

@@ -5,6 +5,7 @@ from __future__ import annotations
 from ffrepro.context import JobContext
 from ffrepro.drivers.pretraining import Pretrained, PretrainSettings, pretrain
 from ffrepro.progress import progress
+from ffrepro.store import finite
 
 
 def load(job: JobContext, settings: PretrainSettings | None = None) -> Pretrained | None:
@@ -34,5 +35,6 @@ def run(job: JobContext, settings: PretrainSettings | None = None) -> tuple[Pret
                 on_chunk=lambda done: bar.update(done - bar.n),
             )  # fmt: skip
             bar.update(total - bar.n)
-        job.store.save("pretrain", key, result.to_arrays(), {"settings": settings.__dict__})
+        arrays = finite(result.to_arrays(), "pretraining")
+        job.store.save("pretrain", key, arrays, {"settings": settings.__dict__})
         return result, False

@@ -11,6 +11,7 @@ from ffrepro.context import JobContext
 from ffrepro.drivers.pretraining import Pretrained
 from ffrepro.drivers.runtime import RuntimeResult, adapt
 from ffrepro.progress import progress
+from ffrepro.store import finite
 
 
 def run(job: JobContext, pretrained: Pretrained) -> tuple[RuntimeResult, bool]:
@@ -30,7 +31,8 @@ def run(job: JobContext, pretrained: Pretrained) -> tuple[RuntimeResult, bool]:
                 on_round=lambda done: bar.update(done - bar.n),
             )  # fmt: skip
             bar.update(total - bar.n)
-        job.store.save("runtime", key, result.to_arrays(), {"variants": result.variants})
+        arrays = finite(result.to_arrays(), "runtime result")
+        job.store.save("runtime", key, arrays, {"variants": result.variants})
         return result, False
 
 
