@@ -326,3 +326,27 @@ def test_a_result_with_inf_or_nan_is_refused_before_it_is_stored(tmp_path):
     with pytest.raises(NotFinite) as err:
         finite(bad, "pretraining")
     assert str(err.value).startswith("the pretraining has 2 non-finite values (inf or NaN) in 'q'")
+
+
+# --- 7. store entries linked with a user's sqlite:/// URI too ---
+
+
+def test_store_entries_are_linked_with_a_users_sqlite_uri(tmp_path, monkeypatch):
+    """MLFLOW_TRACKING_URI=sqlite:///...: the experiment's artifact location is a bare path
+    (./mlruns), not a file: URI; a store entry is linked there too, not copied."""
+    from mlflow.tracking import MlflowClient
+
+    monkeypatch.chdir(tmp_path)
+    uri = f"sqlite:///{tmp_path / 'user.db'}"
+    monkeypatch.setattr(tracking, "USER_URI", uri)
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)  # (restored after: MLflow exports it)
+    experiment_id = tracking.setup(OmegaConf.create({"root": str(tmp_path / "x"),
+                                                     "experiment": "u"}))  # fmt: skip
+    entry = tmp_path / "entry.npz"
+    entry.write_bytes(b"results")
+    with tracking.job_run(experiment_id, "links", {}) as run_id:
+        tracking.log(run_id, tracking.Logged(stored=[(entry, "runtime")]))
+    artifact_uri = MlflowClient(uri).get_run(run_id).info.artifact_uri
+    assert "://" not in artifact_uri  # (the case of issue 24: a bare path)
+    linked = Path(artifact_uri).resolve() / "runtime" / "entry.npz"
+    assert linked.samefile(entry) and entry.stat().st_nlink == 2

@@ -367,9 +367,13 @@ def log(run_id: str, logged: Logged) -> None:
 
 
 def _local_artifacts(client: MlflowClient, run_id: str) -> Path | None:
-    """The run's artifact folder when the artifact store is a local folder, else None."""
-    uri = urllib.parse.urlparse(client.get_run(run_id).info.artifact_uri)
-    return Path(urllib.request.url2pathname(uri.path)) if uri.scheme == "file" else None
+    """The run's artifact folder when the artifact store is a local folder (a ``file:`` URI, or
+    a bare path: MLflow's default beside a user's ``sqlite:///`` store), else None."""
+    artifact_uri = client.get_run(run_id).info.artifact_uri
+    uri = urllib.parse.urlparse(artifact_uri)
+    if uri.scheme == "file":
+        return Path(urllib.request.url2pathname(uri.path))
+    return Path(artifact_uri).resolve() if uri.scheme == "" else None
 
 
 def _hard_link(path: Path, folder: Path) -> bool:
