@@ -19,6 +19,7 @@ from omegaconf import OmegaConf
 
 from ffrepro import folders, memory, tracking
 from ffrepro.config import ConfigError, check_paths, validate
+from ffrepro.envs.maps import MapError, load_map
 from ffrepro.store import NotFinite, finite
 from ffrepro.sweep import report_dir
 from test_faults import TINY, clean_env, ffrepro, our_lines
@@ -350,3 +351,22 @@ def test_store_entries_are_linked_with_a_users_sqlite_uri(tmp_path, monkeypatch)
     assert "://" not in artifact_uri  # (the case of issue 24: a bare path)
     linked = Path(artifact_uri).resolve() / "runtime" / "entry.npz"
     assert linked.samefile(entry) and entry.stat().st_nlink == 2
+
+
+# --- 6. map paths that are not map files ---
+
+
+@pytest.mark.parametrize("kind, message", [
+    ("folder", "is a folder, not a map file"),
+    ("fifo", "is not a regular file"),
+    ("device", "is not a regular file"),
+    ("missing", "no such map file"),
+])  # fmt: skip
+def test_a_map_path_that_is_no_map_file_says_what_it_is(tmp_path, kind, message):
+    path = {"folder": tmp_path, "fifo": tmp_path / "fifo", "device": Path("/dev/zero"),
+            "missing": tmp_path / "nothing.txt"}[kind]  # fmt: skip
+    if kind == "fifo":
+        os.mkfifo(path)
+    with pytest.raises(MapError) as err:
+        load_map(path)  # (a FIFO or /dev/zero read would block or never end)
+    assert str(err.value).startswith(f"{path}: {message}")

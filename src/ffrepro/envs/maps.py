@@ -241,7 +241,10 @@ def load_map(name_or_path: str | Path) -> list[str]:
         return parse_map(text, f"<shipped map {name}>")
     path = Path(name).expanduser()
     if not path.is_file():
-        raise MapError(f"no such map file (shipped maps: {', '.join(SHIPPED)})", name)
+        what = ("is a folder, not a map file" if path.is_dir()
+                else "is not a regular file (a device, a pipe, a socket)" if path.exists()
+                else "no such map file")  # fmt: skip
+        raise MapError(f"{what} (shipped maps: {', '.join(SHIPPED)})", name)
     try:
         data = path.read_bytes()
     except OSError as err:
