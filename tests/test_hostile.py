@@ -370,3 +370,25 @@ def test_a_map_path_that_is_no_map_file_says_what_it_is(tmp_path, kind, message)
     with pytest.raises(MapError) as err:
         load_map(path)  # (a FIFO or /dev/zero read would block or never end)
     assert str(err.value).startswith(f"{path}: {message}")
+
+
+# --- 6. a study's grid: a typo in a factor's key, maps that are not map seeds or twice ---
+
+
+@pytest.mark.parametrize("override, message", [
+    ("study.factors.num_envs.key=qlearning.num_env",
+     "study.factors.num_envs.key=qlearning.num_env: no such config key (a typo?)"),
+    ("study.maps=[abc]", "study.maps: 'abc' is not a map seed (env.generator.seed), an integer"),
+    ("study.maps=[1,1]", "study.maps: 1 is given twice"),
+    ("study.seeds=[0,0]", "study.seeds: 0 is given twice"),
+    ("study.seeds=[-1]", "study.seeds: -1 is not a master seed, an integer >= 0"),
+])  # fmt: skip
+def test_a_study_grid_that_would_fail_its_jobs_is_refused_before_the_parent_run(
+    make_cfg, override, message
+):
+    from ffrepro.robustness import grid
+
+    cfg = make_cfg("experiment=robustness", override, "study.factor_maps=[1]")
+    with pytest.raises(grid.StudyError) as err:
+        grid.jobs(cfg)
+    assert str(err.value) == message or str(err.value).startswith(message), str(err.value)

@@ -70,9 +70,18 @@ def factors(study: DictConfig) -> list[Factor]:
     return out
 
 
+_ABSENT = object()
+
+
 def check_defaults(config: DictConfig, factors_: list[Factor]) -> None:
-    """A factor keyed by a config value must list that value first (its default level)."""
+    """A factor's key must be a config key (a typo would fail every job of its levels once the
+    sweep is under way); keyed by a config value, it lists that value first (its default)."""
+    from ffrepro.config import declared_keys
+
     for f in factors_:
+        absent = OmegaConf.select(config, f.key, default=_ABSENT) is _ABSENT if f.key else False
+        if absent and f.key not in declared_keys():
+            raise StudyError(f"study.factors.{f.name}.key={f.key}: no such config key (a typo?)")
         if f.key is None or f.override != f"{f.key}={{level}}":  # (a level sets more)
             continue
         value = OmegaConf.select(config, f.key, default=None)
@@ -104,6 +113,14 @@ def jobs(config: DictConfig) -> list[list[str]]:
     for key in ("maps", "seeds", "curricula", "factor_maps"):
         if not study.get(key):
             raise StudyError(f"study.{key}: give at least one")
+        values = [label(v) for v in study[key]]
+        twice = next((v for i, v in enumerate(values) if v in values[:i]), None)
+        if twice is not None:
+            raise StudyError(f"study.{key}: {twice} is given twice")
+    for key, what in (("maps", "map seed (env.generator.seed)"), ("seeds", "master seed")):
+        for value in study[key]:
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise StudyError(f"study.{key}: {value!r} is not a {what}, an integer >= 0")
     missing = set(study.factor_maps) - set(study.maps)
     if missing:
         raise StudyError(f"study.factor_maps: {sorted(missing)} not in study.maps")
