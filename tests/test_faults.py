@@ -461,31 +461,40 @@ def test_a_worker_that_dies_fails_its_job_in_one_line_and_the_others_finish(tmp_
 @pytest.mark.slow
 @pytest.mark.parametrize("n_jobs, shown", [("0", "0"), ("two", "'two'")])
 def test_a_bad_number_of_workers_fails_the_sweep_in_one_line(tmp_path, n_jobs, shown):
+    started = time.perf_counter()
     out = ffrepro("-m", *TINY, f"hydra.launcher.n_jobs={n_jobs}", cwd=tmp_path, check=False)
+    elapsed = time.perf_counter() - started
     assert out.returncode == 2 and "Traceback" not in out.stderr
     lines = our_lines(out.stderr)
     assert len(lines) == 1 and lines[0].startswith(
         f"ffrepro: invalid config: hydra.launcher.n_jobs={shown}: must be an integer >= 1"
     ), out.stderr
-    assert [r["status"] for r in runs(tmp_path)] == ["FAILED"]  # the sweep's parent, no job
+    assert runs(tmp_path) == []  # refused before the fork server and the sweep's parent run
+    assert elapsed < 20  # (5-8 s; 22-25 s when the fork server started first)
 
 
 # --- 4. an unreachable tracking server ---
 
 
 class _Quiet(http.server.BaseHTTPRequestHandler):
+    """MLflow's answer to an experiment it does not have: a 404 whose body is its JSON error."""
+
     def do_GET(self):
-        self.send_error(404)
+        body = b'{"error_code": "RESOURCE_DOES_NOT_EXIST", "message": "no such experiment"}'
+        self.send_response(404)
+        self.send_header("Content-Length", str(len(body)))
+        self.end_headers()
+        self.wfile.write(body)
 
     def log_message(self, *args):
         pass
 
 
-def test_a_server_that_answers_at_all_is_reachable():
+def test_a_server_that_answers_mlflows_json_is_reachable():
     server = http.server.HTTPServer(("127.0.0.1", 0), _Quiet)
     threading.Thread(target=server.serve_forever, daemon=True).start()
     try:
-        tracking.check_reachable(f"http://127.0.0.1:{server.server_port}")  # a 404 answers
+        tracking.check_reachable(f"http://127.0.0.1:{server.server_port}")  # its 404 answers
     finally:
         server.shutdown()
 

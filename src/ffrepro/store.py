@@ -218,6 +218,24 @@ def widened(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
             for name, dtype in json.loads(str(dtypes)).items()}
 
 
+class NotFinite(ValueError):
+    """A result with inf or NaN in it; ``str()`` names the result and the array."""
+
+
+def finite(arrays: dict[str, np.ndarray], what: str) -> dict[str, np.ndarray]:
+    """``arrays``, checked to hold only finite numbers before they are stored (a later job would
+    trust them); else :class:`NotFinite` in one line."""
+    for name, value in arrays.items():
+        value = np.asarray(value)
+        if value.dtype.kind in "fc" and not np.isfinite(value).all():
+            bad = int(value.size - np.isfinite(value).sum())
+            raise NotFinite(
+                f"the {what} has {bad} non-finite values (inf or NaN) in {name!r}: a setting "
+                "makes its arithmetic overflow; nothing stored"
+            )
+    return arrays
+
+
 # python -m ffrepro.store du | verify | gc: the store's housekeeping.
 
 

@@ -65,6 +65,17 @@ PACKAGES = (
 # The user's own store, read once: mlflow.set_tracking_uri() exports MLFLOW_TRACKING_URI itself.
 USER_URI = os.environ.get("MLFLOW_TRACKING_URI")
 
+#: Bounds on MLflow's HTTP calls to a tracking server, unless the environment sets them: MLflow's
+#: own (120 s a try, 7 retries with backoff) let a stalled server hang a job for over 15 minutes.
+#: With these a call gives up within about a minute (3 tries of 15 s, backoff 1 s and 2 s).
+HTTP_BOUNDS = {
+    "MLFLOW_HTTP_REQUEST_TIMEOUT": "15",
+    "MLFLOW_HTTP_REQUEST_MAX_RETRIES": "2",
+    "MLFLOW_HTTP_REQUEST_BACKOFF_FACTOR": "1",
+}
+for _name, _value in HTTP_BOUNDS.items():
+    os.environ.setdefault(_name, _value)  # (read by MLflow at each call)
+
 
 class TrackingError(RuntimeError):
     """The MLflow store cannot be used; ``str()`` is one line naming the setting at fault."""
@@ -114,6 +125,9 @@ def setup(tracking: DictConfig) -> str:
     Raises :class:`TrackingError` when the store cannot be used. Runs that dead processes of
     this host left RUNNING are marked KILLED here.
     """
+    name = tracking.experiment
+    if not isinstance(name, str) or not name.strip():
+        raise TrackingError(f"tracking.experiment={name!r}: must be a name (not empty)")
     uri = tracking_uri(tracking.root)
     check_reachable(uri)
     _mlflow().set_tracking_uri(uri)
@@ -353,9 +367,13 @@ def log(run_id: str, logged: Logged) -> None:
 
 
 def _local_artifacts(client: MlflowClient, run_id: str) -> Path | None:
-    """The run's artifact folder when the artifact store is a local folder, else None."""
-    uri = urllib.parse.urlparse(client.get_run(run_id).info.artifact_uri)
-    return Path(urllib.request.url2pathname(uri.path)) if uri.scheme == "file" else None
+    """The run's artifact folder when the artifact store is a local folder (a ``file:`` URI, or
+    a bare path: MLflow's default beside a user's ``sqlite:///`` store), else None."""
+    artifact_uri = client.get_run(run_id).info.artifact_uri
+    uri = urllib.parse.urlparse(artifact_uri)
+    if uri.scheme == "file":
+        return Path(urllib.request.url2pathname(uri.path))
+    return Path(artifact_uri).resolve() if uri.scheme == "" else None
 
 
 def _hard_link(path: Path, folder: Path) -> bool:
@@ -388,22 +406,43 @@ def _store_lock(uri: str):
         yield
 
 
+#: A cheap call of the tracking API that :func:`check_reachable` makes (any experiment name).
+PROBE = "/api/2.0/mlflow/experiments/get-by-name?experiment_name=Default"
+
+
 def check_reachable(uri: str, timeout: float = 5.0) -> None:
     """Raise :class:`TrackingError` (one line) when an ``http(s)`` tracking URI does not answer
-    within ``timeout`` seconds (MLflow's own client would retry for minutes). Any HTTP answer,
-    an error status included, counts as reachable."""
+    MLflow's API within ``timeout`` seconds (MLflow's own client would retry for minutes; a
+    server may answer ``/health`` and stall the API), or answers what no MLflow server does (an
+    HTML 404). An MLflow error in JSON, or a refusal for want of credentials (401, 403), counts
+    as an answer: MLflow's client says what is wrong then."""
     if not uri.startswith(("http://", "https://")):
         return
     try:
-        urllib.request.urlopen(uri.rstrip("/") + "/health", timeout=timeout).close()
-    except urllib.error.HTTPError:
-        return
+        with urllib.request.urlopen(uri.rstrip("/") + PROBE, timeout=timeout) as answer:
+            status, body = answer.status, answer.read(65536)
+    except urllib.error.HTTPError as err:
+        status, body = err.code, err.read(65536)
     except (OSError, ValueError) as err:
         reason = getattr(err, "reason", None) or err
         raise TrackingError(
             f"MLFLOW_TRACKING_URI={uri}: no MLflow server answers there ({reason}); start it "
             "(mlflow server ...) or unset MLFLOW_TRACKING_URI to use the embedded store"
         ) from None
+    if status in (401, 403) or _mlflow_json(body):
+        return
+    raise TrackingError(
+        f"MLFLOW_TRACKING_URI={uri}: this is not an MLflow tracking server (HTTP {status} for "
+        f"{PROBE.split('?')[0]}, not MLflow's JSON); check the address and port"
+    )
+
+
+def _mlflow_json(body: bytes) -> bool:
+    """Whether ``body`` is a JSON object, as every answer of MLflow's API is."""
+    try:
+        return isinstance(json.loads(body), dict)
+    except ValueError:
+        return False
 
 
 def _process_key(pid: int) -> str | None:
@@ -460,7 +499,8 @@ def reap_dead_runs(client: MlflowClient, experiment_id: str) -> list[str]:
         pid = run.data.tags.get("pid", "")
         if not pid.isdigit() or not _gone(int(pid), run.data.tags.get("process", "")):
             continue
-        client.set_terminated(run.info.run_id, KILLED)
+        if not _kill_if_running(client, run.info.run_id):
+            continue  # its process ended it (FINISHED, FAILED) after the search: leave it so
         reaped.append(run.info.run_id)
         print(
             f"ffrepro: MLflow run {run.info.run_name} ({run.info.run_id}) was left RUNNING by "
@@ -468,6 +508,17 @@ def reap_dead_runs(client: MlflowClient, experiment_id: str) -> list[str]:
             file=sys.stderr,
         )
     return reaped
+
+
+def _kill_if_running(client: MlflowClient, run_id: str) -> bool:
+    """End ``run_id`` KILLED if it is still RUNNING now, read afresh under the store's lock (so
+    that two reapers do not both write). Called once its process is gone: nothing else ends it
+    after this read."""
+    with _store_lock(_mlflow().get_tracking_uri()):
+        if client.get_run(run_id).info.status != "RUNNING":
+            return False
+        client.set_terminated(run_id, KILLED)
+    return True
 
 
 #: Runs this process opened and has not ended: run id -> tracking URI.
@@ -498,8 +549,8 @@ def note_killed_job_runs(sweep_dir: str | Path, experiment_name: str) -> None:
         query = f"tags.mlflow.parentRunId = '{parent}'"
         found = client.search_runs([experiment.experiment_id], query, max_results=1000)
         for run in reversed(found):  # (search_runs gives the newest first: the oldest first here)
-            if run.info.status == "RUNNING":
-                client.set_terminated(run.info.run_id, KILLED)
+            if run.info.status == "RUNNING" and not _kill_if_running(client, run.info.run_id):
+                continue  # it ended meanwhile
             if run.info.status in (KILLED, "RUNNING"):
                 _KILLED.append(run.info.run_id)
     except Exception as err:  # the store may be what failed: the line says what it can

@@ -5,6 +5,7 @@ from __future__ import annotations
 from ffrepro.context import JobContext
 from ffrepro.drivers.pretraining import Pretrained, PretrainSettings, pretrain
 from ffrepro.progress import progress
+from ffrepro.store import finite
 
 
 def load(job: JobContext, settings: PretrainSettings | None = None) -> Pretrained | None:
@@ -37,6 +38,6 @@ def run(
                 on_chunk=lambda done: bar.update(done - bar.n),
             )  # fmt: skip
             bar.update(total - bar.n)
-        arrays = result.to_arrays(q_table)
+        arrays = finite(result.to_arrays(q_table), "pretraining")
         job.store.save("pretrain", key, arrays, {"settings": settings.__dict__})
         return result, False

@@ -1,0 +1,394 @@
+"""Hostile inputs and faults, round 2 (issue 24): names that would lead outside ffrepro's folders,
+the reaping race, hangs, values whose arithmetic overflows, faults that left raw tracebacks."""
+
+import contextlib
+import http.server
+import os
+import string
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from omegaconf import OmegaConf
+
+from ffrepro import folders, memory, tracking
+from ffrepro.config import ConfigError, check_paths, validate
+from ffrepro.envs.maps import MapError, load_map
+from ffrepro.store import NotFinite, finite
+from ffrepro.sweep import report_dir
+from test_faults import TINY, clean_env, ffrepro, our_lines
+
+# --- 1. path traversal ---
+
+
+@pytest.mark.parametrize(
+    "name, message",
+    [
+        ("../../escape", "report.name='../../escape': must be a name inside the folder"),
+        ("a/../../b", "report.name='a/../../b': must be a name inside the folder"),
+        ("/abs/path", "report.name='/abs/path': is an absolute path"),
+        ("a\x00b", "report.name='a\\x00b': contains the control character '\\x00'"),
+        ("a\nb", "report.name='a\\nb': contains the control character '\\n'"),
+    ],
+)
+def test_a_report_name_that_leaves_report_dir_is_refused_in_one_line(make_cfg, name, message):
+    cfg = make_cfg()
+    cfg.report.name = name
+    with pytest.raises(ConfigError) as err:
+        validate(cfg)
+    assert str(err.value).startswith(message) and "\n" not in str(err.value)
+
+
+def test_a_nested_report_name_nests(tmp_path):
+    cfg = OmegaConf.create({"report": {"dir": str(tmp_path / "reports"), "name": "a/b/c"}})
+    assert report_dir(cfg, tmp_path / "multirun/x/y") == tmp_path / "reports/a/b/c"
+    cfg.report.name = None  # the default: the sweep folder's last two parts
+    assert report_dir(cfg, tmp_path / "multirun/x/y") == tmp_path / "reports/x_y"
+
+
+def test_a_link_out_of_report_dir_is_refused(tmp_path):
+    (tmp_path / "reports").mkdir()
+    (tmp_path / "reports/out").symlink_to(tmp_path)
+    cfg = OmegaConf.create({"report": {"dir": str(tmp_path / "reports"), "name": "out/x"}})
+    with pytest.raises(ConfigError, match="^report.name='out/x': leads outside"):
+        report_dir(cfg, tmp_path / "multirun/x/y")
+
+
+NAMES = st.lists(
+    st.one_of(st.sampled_from(["..", ".", "", "/", "~", "a", "\x00", "\n", "\x7f"]),
+              st.text(string.printable, max_size=4)),
+    max_size=6,
+).map("".join)  # fmt: skip
+
+
+@settings(max_examples=300, deadline=None)
+@given(name=NAMES)
+def test_no_report_name_lands_outside_report_dir(tmp_path_factory, name):
+    root = tmp_path_factory.getbasetemp() / "hyp" / "reports"
+    cfg = OmegaConf.create({"report": {"dir": str(root), "name": name}})
+    try:
+        out = report_dir(cfg, Path("/multirun/x/y"))
+    except ConfigError as err:
+        assert str(err).startswith("report.name=") and "\n" not in str(err)
+        return
+    assert out.resolve().is_relative_to(root.resolve())
+    assert "\x00" not in str(out)
+
+
+def test_check_paths_refuses_a_report_name_outside_before_writing(tmp_path, monkeypatch):
+    from ffrepro import tracking
+
+    monkeypatch.setattr(tracking, "USER_URI", None)
+    cfg = OmegaConf.create({
+        "paths": {"store": str(tmp_path / "store")}, "tracking": {"root": str(tmp_path / "ml")},
+        "report": {"dir": str(tmp_path / "reports"), "name": "../escape"},
+    })  # fmt: skip
+    with pytest.raises(ConfigError, match="^report.name='../escape'"):
+        check_paths(cfg, report=True)
+    assert not (tmp_path / "escape").exists()
+
+
+@pytest.mark.parametrize("subdir", ["../x${hydra.job.num}", "/tmp/x", "a/../.."])
+def test_a_job_folder_outside_its_sweep_folder_is_refused(tmp_path, subdir):
+    why = folders.unsafe_name(subdir)
+    assert why is not None
+    with pytest.raises(ConfigError, match="^hydra.sweep.subdir="):
+        folders.inside(tmp_path, subdir, "hydra.sweep.subdir")
+    assert folders.unsafe_name("${hydra.job.num}") is None
+
+
+# --- 2. the reaping race ---
+
+
+@pytest.mark.skipif(bool(tracking.USER_URI), reason="MLFLOW_TRACKING_URI set by the user")
+def test_a_run_that_finishes_while_its_process_is_checked_is_not_reaped(tmp_path, monkeypatch):
+    """The race of issue 24 forced: between the search for RUNNING runs and the write, the run's
+    own process ends it FINISHED and exits. Only a run still RUNNING at the write is reaped."""
+    from mlflow.tracking import MlflowClient
+
+    experiment_id = tracking.setup(OmegaConf.create({"root": str(tmp_path), "experiment": "r"}))
+    client = MlflowClient()
+    dead = {"host": tracking.socket.gethostname(), "pid": "999999999", "process": ""}
+    finished = client.create_run(experiment_id, tags=dead).info.run_id
+    left = client.create_run(experiment_id, tags=dead).info.run_id
+
+    def gone(pid, key):  # the hook between list and write: one run ends, then its process
+        if client.get_run(finished).info.status == "RUNNING":
+            client.set_terminated(finished, tracking.FINISHED)
+        return True
+
+    monkeypatch.setattr(tracking, "_gone", gone)
+    assert tracking.reap_dead_runs(client, experiment_id) == [left]
+    assert client.get_run(finished).info.status == tracking.FINISHED
+    assert client.get_run(left).info.status == tracking.KILLED
+
+
+# --- 3. hangs: a server that answers /health and stalls the API; an HTML 404 (5.) ---
+
+
+class _Stalling(http.server.BaseHTTPRequestHandler):
+    """``/health`` answers at once; the API never does (until the test ends), or answers an
+    HTML 404 (a web server that is not MLflow's)."""
+
+    release = threading.Event()
+    html = False
+
+    def do_GET(self):
+        if self.path == "/health":
+            self._send(200, b"OK")
+        elif self.html:
+            self.send_error(404)  # (http.server's HTML page)
+        else:
+            self.release.wait(120)
+
+    def _send(self, status, body):
+        self.send_response(status)
+        self.send_header("Content-Length", str(len(body)))
+        self.end_headers()
+        self.wfile.write(body)
+
+    def log_message(self, *args):
+        pass
+
+
+@pytest.fixture
+def stalling_server():
+    """``serve(html=False)``: the URI of such a server on 127.0.0.1."""
+    servers = []
+
+    def serve(html=False):
+        handler = type("Handler", (_Stalling,), {"html": html, "release": threading.Event()})
+        server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
+        server.daemon_threads = True
+        threading.Thread(target=server.serve_forever, daemon=True).start()
+        servers.append(server)
+        return f"http://127.0.0.1:{server.server_port}"
+
+    yield serve
+    for server in servers:
+        server.RequestHandlerClass.release.set()
+        server.shutdown()
+
+
+def test_a_server_whose_api_stalls_fails_within_the_timeout(stalling_server):
+    uri = stalling_server()
+    started = time.perf_counter()
+    with pytest.raises(tracking.TrackingError, match=f"^MLFLOW_TRACKING_URI={uri}: no MLflow"):
+        tracking.check_reachable(uri, 1.0)
+    assert time.perf_counter() - started < 5
+
+
+def test_a_server_answering_html_404s_is_refused_in_one_line(stalling_server):
+    uri = stalling_server(html=True)
+    with pytest.raises(tracking.TrackingError) as err:
+        tracking.check_reachable(uri, 1.0)
+    message = str(err.value)
+    assert message.startswith(f"MLFLOW_TRACKING_URI={uri}: this is not an MLflow tracking server")
+    assert "HTTP 404" in message and "<" not in message and "\n" not in message
+
+
+def test_mlflows_http_calls_are_bounded_unless_the_environment_says_otherwise():
+    out = subprocess.run(
+        [sys.executable, "-c", "import os, ffrepro.tracking; print("
+         "os.environ['MLFLOW_HTTP_REQUEST_TIMEOUT'], os.environ['MLFLOW_HTTP_REQUEST_MAX_RETRIES'])"],
+        env={k: v for k, v in os.environ.items() if not k.startswith("MLFLOW_HTTP")}
+        | {"MLFLOW_HTTP_REQUEST_MAX_RETRIES": "5"},
+        capture_output=True, text=True, check=True,
+    )  # fmt: skip
+    timeout, retries = out.stdout.split()
+    assert retries == "5"  # the user's own setting wins
+    assert 0 < float(timeout) <= 15  # MLflow's default is 120 s a try
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("html", [False, True])
+def test_the_cli_stops_before_any_compute_on_a_stalled_or_foreign_server(
+    tmp_path, stalling_server, html
+):
+    uri = stalling_server(html=html)
+    started = time.perf_counter()
+    out = ffrepro("-m", *TINY, cwd=tmp_path, check=False,
+                  env=clean_env(MLFLOW_TRACKING_URI=uri))  # fmt: skip
+    assert time.perf_counter() - started < 30
+    assert out.returncode == 1 and "Traceback" not in out.stderr
+    lines = our_lines(out.stderr)
+    assert len(lines) == 1 and lines[0].startswith(f"ffrepro: MLFLOW_TRACKING_URI={uri}: ")
+    assert "<" not in lines[0]
+    assert not (tmp_path / ".ffrepro").exists() and not (tmp_path / "multirun").exists()
+
+
+# --- 3. counts with an upper bound; the memory a job needs ---
+
+
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        ("tests=1000000000000", "tests=1000000000000: must be at most 10000"),
+        ("curriculum.tasks=1000000000", "curriculum.tasks=1000000000: must be at most 100000"),
+        ("model.given_model_samples=1000000000000", "model.given_model_samples=1000000000000: "
+         "must be at most 1e+06"),
+        ("env.max_episode_steps=1000000000000", "env.max_episode_steps=1000000000000: must be"),
+        ("model.hidden=1000000000000", "model.hidden=1000000000000: must be at most 1000"),
+        ("model.buffer_size=1000000000000", "model.buffer_size=1000000000000: must be at most"),
+        ("model.epochs=1000000000000", "model.epochs=1000000000000: must be at most"),
+        ("curriculum.n_e=1000000000000", "curriculum.n_e=1000000000000: must be at most"),
+        ("schedule.periods=[[0,1000000000000]]", "schedule.periods[0]: episodes 1000000000000 "
+         "must be at most"),
+        # 4. values whose arithmetic overflows
+        ("qlearning.q_init=1e308", "qlearning.q_init=1e+308: must be at most in magnitude 1e+06"),
+        ("env.rewards.goal=1e308", "env.rewards.goal=1e+308: must be at most in magnitude"),
+        ("shield.feedback_shield=-1e308", "shield.feedback_shield=-1e+308: must be at most in"),
+        ("model.learning_rate=1e12", "model.learning_rate=1000000000000.0: must be at most in"),
+        ("curriculum.enabled=maybe", "curriculum.enabled='maybe': must be true or false"),
+        ("curriculum.dense_scale=-1", "curriculum.dense_scale=-1: must be a finite number in"),
+    ],
+)
+def test_a_count_or_value_beyond_its_bound_is_refused_in_one_line(make_cfg, override, message):
+    with pytest.raises(ConfigError) as err:
+        validate(make_cfg(override))
+    assert str(err.value).startswith(message) and "\n" not in str(err.value), str(err.value)
+
+
+def test_the_memory_estimate_grows_with_the_counts_by_the_bytes_they_allocate(make_cfg):
+    """Hand-worked: one test more adds that test's arrays; episodes add records per lane."""
+    cfg = make_cfg("curriculum=off", "agent=all")  # 4 variants, 6000 pretraining episodes
+    one, two = memory.job_bytes(cfg, 100), None
+    cfg.tests = cfg.tests + 1
+    two = memory.job_bytes(cfg, 100)
+    per_test = (41 * 100 + 25 * 6000 + 48 * 1000) + 4 * (46 * 100 + 6 * 1000 + 2 * 74 * 2100)
+    assert two - one == per_test
+
+
+def test_a_job_needing_more_memory_than_the_machine_is_refused_with_the_estimate(
+    make_cfg, monkeypatch
+):
+    cfg = make_cfg("env=lake12", "tests=10000", "model.given_model_samples=1000000")
+    monkeypatch.setattr(memory, "machine_bytes", lambda: 2 * 2**30)
+    with pytest.raises(ConfigError) as err:
+        validate(cfg)
+    need = memory.job_bytes(cfg, 144)
+    assert str(err.value).startswith(f"the job needs about {memory.gib(need)} of memory")
+    assert "more than this machine has (2.0 GiB)" in str(err.value)
+    validate(make_cfg("env=lake12"))  # the defaults fit
+    assert memory.job_bytes(make_cfg(), 10_000) < 2 * 2**30
+
+
+# --- 4. and 5.: empty settings, a read-only store with a generated map ---
+
+
+def test_an_empty_store_or_experiment_is_refused_not_taken_for_the_working_directory(
+    tmp_path, monkeypatch
+):
+    monkeypatch.setattr(tracking, "USER_URI", None)
+    monkeypatch.setenv("FFREPRO_STORE", "")
+    cfg = OmegaConf.create({"paths": {"store": ""}, "tracking": {"root": str(tmp_path / "ml")},
+                            "report": {"dir": str(tmp_path / "reports"), "name": None}})  # fmt: skip
+    with pytest.raises(ConfigError, match=r"^FFREPRO_STORE= \(paths.store\): is empty"):
+        check_paths(cfg)
+    with pytest.raises(tracking.TrackingError, match="^tracking.experiment='': must be a name"):
+        tracking.setup(OmegaConf.create({"root": str(tmp_path / "ml"), "experiment": ""}))
+    assert not (tmp_path / "ml").exists()
+
+
+@contextlib.contextmanager
+def small_filesystem(path: Path, options: str):
+    """A tmpfs mounted at ``path`` with ``options`` (``ro``, ``size=64k``: a full disk) when this
+    process may mount (root); else the test is skipped."""
+    path.mkdir(parents=True, exist_ok=True)
+    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(path)],
+                             capture_output=True).returncode == 0  # fmt: skip
+    if not mounted:
+        pytest.skip("cannot mount a tmpfs here (needs root)")
+    try:
+        yield path
+    finally:
+        subprocess.run(["umount", str(path)], check=True)
+
+
+def test_a_read_only_store_with_a_generated_map_is_named_before_the_map_is_cached(
+    make_cfg, tmp_path
+):
+    with small_filesystem(tmp_path / "store", "ro,size=1m") as store:
+        with pytest.raises(ConfigError) as err:
+            validate(make_cfg("env=generated", "env.generator.size=12", f"paths.store={store}"))
+    assert str(err.value).startswith(f"paths.store={store}: cannot write there (Read-only")
+
+
+def test_a_result_with_inf_or_nan_is_refused_before_it_is_stored(tmp_path):
+    good = {"q": np.zeros((2, 3)), "visits": np.arange(3)}
+    assert finite(good, "pretraining") is good
+    bad = {"q": np.array([[0.0, np.inf], [np.nan, 1.0]]), "visits": np.arange(3)}
+    with pytest.raises(NotFinite) as err:
+        finite(bad, "pretraining")
+    assert str(err.value).startswith("the pretraining has 2 non-finite values (inf or NaN) in 'q'")
+
+
+# --- 7. store entries linked with a user's sqlite:/// URI too ---
+
+
+def test_store_entries_are_linked_with_a_users_sqlite_uri(tmp_path, monkeypatch):
+    """MLFLOW_TRACKING_URI=sqlite:///...: the experiment's artifact location is a bare path
+    (./mlruns), not a file: URI; a store entry is linked there too, not copied."""
+    from mlflow.tracking import MlflowClient
+
+    monkeypatch.chdir(tmp_path)
+    uri = f"sqlite:///{tmp_path / 'user.db'}"
+    monkeypatch.setattr(tracking, "USER_URI", uri)
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)  # (restored after: MLflow exports it)
+    experiment_id = tracking.setup(OmegaConf.create({"root": str(tmp_path / "x"),
+                                                     "experiment": "u"}))  # fmt: skip
+    entry = tmp_path / "entry.npz"
+    entry.write_bytes(b"results")
+    with tracking.job_run(experiment_id, "links", {}) as run_id:
+        tracking.log(run_id, tracking.Logged(stored=[(entry, "runtime")]))
+    artifact_uri = MlflowClient(uri).get_run(run_id).info.artifact_uri
+    assert "://" not in artifact_uri  # (the case of issue 24: a bare path)
+    linked = Path(artifact_uri).resolve() / "runtime" / "entry.npz"
+    assert linked.samefile(entry) and entry.stat().st_nlink == 2
+
+
+# --- 6. map paths that are not map files ---
+
+
+@pytest.mark.parametrize("kind, message", [
+    ("folder", "is a folder, not a map file"),
+    ("fifo", "is not a regular file"),
+    ("device", "is not a regular file"),
+    ("missing", "no such map file"),
+])  # fmt: skip
+def test_a_map_path_that_is_no_map_file_says_what_it_is(tmp_path, kind, message):
+    path = {"folder": tmp_path, "fifo": tmp_path / "fifo", "device": Path("/dev/zero"),
+            "missing": tmp_path / "nothing.txt"}[kind]  # fmt: skip
+    if kind == "fifo":
+        os.mkfifo(path)
+    with pytest.raises(MapError) as err:
+        load_map(path)  # (a FIFO or /dev/zero read would block or never end)
+    assert str(err.value).startswith(f"{path}: {message}")
+
+
+# --- 6. a study's grid: a typo in a factor's key, maps that are not map seeds or twice ---
+
+
+@pytest.mark.parametrize("override, message", [
+    ("study.factors.num_envs.key=qlearning.num_env",
+     "study.factors.num_envs.key=qlearning.num_env: no such config key (a typo?)"),
+    ("study.maps=[abc]", "study.maps: 'abc' is not a map seed (env.generator.seed), an integer"),
+    ("study.maps=[1,1]", "study.maps: 1 is given twice"),
+    ("study.seeds=[0,0]", "study.seeds: 0 is given twice"),
+    ("study.seeds=[-1]", "study.seeds: -1 is not a master seed, an integer >= 0"),
+])  # fmt: skip
+def test_a_study_grid_that_would_fail_its_jobs_is_refused_before_the_parent_run(
+    make_cfg, override, message
+):
+    from ffrepro.robustness import grid
+
+    cfg = make_cfg("experiment=robustness", override, "study.factor_maps=[1]")
+    with pytest.raises(grid.StudyError) as err:
+        grid.jobs(cfg)
+    assert str(err.value) == message or str(err.value).startswith(message), str(err.value)
