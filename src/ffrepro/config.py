@@ -179,7 +179,8 @@ def _validate(cfg: DictConfig) -> None:
 # --- keys nobody reads, and the folders the run writes to ---
 
 #: Where a new key is allowed: a variant of one's own (its switches are checked above).
-OPEN_KEYS = ("agent.variants.", "study.factors.")  # (new variants, new factors of a study)
+OPEN_KEYS = ("agent.variants.", "study.factors.", "calibration.space.")  # (new variants,
+# new factors of a study, new readings of a calibration)
 
 
 def _package(path: Path, text: str) -> str:

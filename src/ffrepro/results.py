@@ -73,9 +73,17 @@ def _job_arrays(folder: Path, cfg: DictConfig) -> tuple[dict, dict]:
 def load_jobs(sweep_dir: Path) -> list[JobData]:
     """The finished jobs of the sweep in ``sweep_dir``, by curriculum and seed, each variant's
     results counted once."""
+    jobs = load_folders(path.parent for path in sorted(sweep_dir.glob("*/summary.json")))
+    if not jobs:
+        raise FileNotFoundError(f"no finished jobs with results in {sweep_dir}")
+    return jobs
+
+
+def load_folders(folders) -> list[JobData]:
+    """The finished jobs in ``folders`` (job folders), as :func:`load_jobs` reads them."""
     jobs = []
-    for path in sorted(sweep_dir.glob("*/summary.json")):
-        folder = path.parent
+    for folder in map(Path, folders):
+        path = folder / "summary.json"
         summary = _read_text(path, json.loads)
         if "variants" not in summary or not (folder / "curves.npz").exists():
             continue
@@ -91,8 +99,6 @@ def load_jobs(sweep_dir: Path) -> list[JobData]:
                 unsafe = [{k: int(v) if k in UNSAFE_INTS else v for k, v in row.items()}
                           for row in csv.DictReader(handle)]  # fmt: skip
         jobs.append(JobData(folder, summary, cfg, curves, _pretraining(fig8), unsafe))
-    if not jobs:
-        raise FileNotFoundError(f"no finished jobs with results in {sweep_dir}")
     return counted_once(sorted(jobs, key=lambda j: (j.curriculum, j.summary["seed"])))
 
 

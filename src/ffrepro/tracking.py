@@ -247,6 +247,24 @@ def start_sweep(experiment_id: str, name: str, tags: dict[str, str], params: dic
     return run.info.run_id
 
 
+def finished_run(experiment_id: str, name: str, parent_id: str, logged: Logged,
+                 tags: dict[str, str]) -> str:
+    """A child run of ``parent_id`` holding ``logged``, ended FINISHED at once (a calibration
+    trial's: its jobs have their own runs); returns its id."""
+    client = _client()
+    run = client.create_run(experiment_id, run_name=name,
+                            tags=tags | {"mlflow.parentRunId": parent_id})  # fmt: skip
+    log(run.info.run_id, logged)
+    client.set_terminated(run.info.run_id, FINISHED)
+    return run.info.run_id
+
+
+def set_tags(run_id: str, tags: dict[str, str]) -> None:
+    from mlflow.entities import RunTag
+
+    _client().log_batch(run_id, tags=[RunTag(k, str(v)[:5000]) for k, v in tags.items()])
+
+
 def end_run(run_id: str, status: str) -> None:
     """End a run opened with :func:`start_sweep` (``FINISHED``, ``FAILED``, ``KILLED``)."""
     _client().set_terminated(run_id, status)

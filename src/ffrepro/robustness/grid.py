@@ -83,15 +83,17 @@ def check_defaults(config: DictConfig, factors_: list[Factor]) -> None:
             )
 
 
-def fixed_overrides(overrides) -> list[str]:
+GRID_IS = "the study's grid is its config's study section (study.maps, study.seeds, study.factors)"
+
+
+def fixed_overrides(overrides, grid_is: str = GRID_IS) -> list[str]:
     """Parsed command-line overrides as ``key=value``; a sweep among them (``a=1,2``) is refused:
-    the grid is the study section."""
+    the grid is the study section (``grid_is`` says what it is)."""
     fixed = []
     for override in overrides:
         if override.is_sweep_override():
             raise StudyError(
-                f"{override.input_line}: the study's grid is its config's study section "
-                "(study.maps, study.seeds, study.factors); give single values on the command line"
+                f"{override.input_line}: {grid_is}; give single values on the command line"
             )
         fixed.append(f"{override.get_key_element()}={override.get_value_element_as_str()}")
     return fixed

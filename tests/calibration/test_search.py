@@ -1,0 +1,119 @@
+"""The calibration search: a stopped search resumes without counting a trial twice; the smoke
+search end to end (its report, MLflow's runs), interrupted and continued."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import optuna
+import pytest
+from optuna.distributions import CategoricalDistribution
+from optuna.trial import TrialState
+
+from ffrepro.calibration.search import Search, complete
+
+DIST = {"x": CategoricalDistribution([1, 2, 3])}
+
+
+def test_a_stopped_trial_fails_and_its_reading_runs_again_once():
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0))
+    study.enqueue_trial({"x": 2})
+    study.enqueue_trial({"x": 3})
+    done = study.ask(DIST)
+    study.tell(done, 0.5)
+    stopped = study.ask(DIST)  # RUNNING when its search was stopped (kill -9)
+    assert stopped.params == {"x": 3}
+    Search.recover(study)
+    assert study.trials[stopped.number].state == TrialState.FAIL
+    waiting = study.get_trials(states=(TrialState.WAITING,))
+    assert [t.system_attrs["fixed_params"] for t in waiting] == [{"x": 3}]
+    Search.recover(study)  # a second resume queues it no second time
+    assert len(study.get_trials(states=(TrialState.WAITING,))) == 1
+    again = study.ask(DIST)
+    assert again.params == {"x": 3} and not study.get_trials(states=(TrialState.WAITING,))
+    study.tell(again, 0.25)
+    assert complete(study) == 2 and study.best_value == 0.25
+
+
+def _sigint_default():
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def run_search(cwd: Path, *overrides, wait=True):
+    env = os.environ | {"FFREPRO_STORE": str(cwd / "store")}
+    args = [sys.executable, "-m", "ffrepro", "-m", "experiment=calibration_smoke", *overrides]
+    proc = subprocess.Popen(args, cwd=cwd, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, preexec_fn=_sigint_default)
+    if wait:
+        out, _ = proc.communicate(timeout=1200)
+        assert proc.returncode == 0, out[-3000:]
+        return out
+    return proc
+
+
+def stored_trials(cwd: Path, name="calibration_smoke"):
+    return optuna.load_study(study_name=name,
+                             storage=f"sqlite:///{cwd}/store/calibration/{name}.db").trials
+
+
+@pytest.mark.slow
+def test_interrupted_search_continues_the_same_study(tmp_path):
+    proc = run_search(tmp_path, "calibration.trials=3", "calibration.batch_trials=1", wait=False)
+    lines = []
+    for line in proc.stdout:  # stop it once the first trial is done and the next one runs
+        lines.append(line)
+        if line.startswith("calibration: 1 of 3 trials done"):
+            time.sleep(3)
+            proc.send_signal(signal.SIGINT)
+            break
+    proc.communicate(timeout=300)
+    assert proc.returncode != 0, "".join(lines)[-2000:]
+    first = stored_trials(tmp_path)
+    assert [t.state for t in first if t.state == TrialState.COMPLETE] == [TrialState.COMPLETE]
+    stopped = [t for t in first if t.state != TrialState.COMPLETE]
+    assert stopped and all(t.state == TrialState.FAIL for t in stopped)
+
+    out = run_search(tmp_path, "calibration.trials=3", "calibration.batch_trials=1")
+    trials = stored_trials(tmp_path)
+    done = [t for t in trials if t.state == TrialState.COMPLETE]
+    assert len(done) == 3, out[-2000:]  # the first run's trial counts, once
+    assert done[0].number == first[0].number and done[0].value == first[0].value
+    # each stopped reading ran again exactly once, before any new one
+    assert [t.params for t in trials[len(first):len(first) + len(stopped)]] == \
+        [t.params for t in stopped]
+    report = json.loads((tmp_path / "reports" / "calibration_smoke" / "run.json").read_text())
+    assert report["trials"] == 3 and report["maps_held_out"] == ["2"]
+
+
+@pytest.mark.slow
+def test_smoke_search_end_to_end(tmp_path):
+    from mlflow.tracking import MlflowClient
+
+    out = run_search(tmp_path)
+    assert "calibration: 3 of 3 trials done" in out
+    report = tmp_path / "reports" / "calibration_smoke"
+    summary = (report / "summary.md").read_text().splitlines()
+    assert summary[2].startswith("**The closest reading found is within a mean factor of")
+    rows = (report / "trials.csv").read_text().splitlines()
+    assert len(rows) == 1 + 3 and all(",COMPLETE," in r for r in rows[1:])
+    assert (report / "calibration.png").stat().st_size > 0
+    # the best reading runs as a config group
+    best = subprocess.run(
+        [sys.executable, "-m", "ffrepro", "--cfg", "job", "experiment=smoke", "--config-dir",
+         str(report), "+reading=best"], cwd=tmp_path, capture_output=True, text=True)
+    assert best.returncode == 0, best.stderr
+    client = MlflowClient(f"sqlite:///{tmp_path}/mlflow/mlflow.db")
+    experiment = client.get_experiment_by_name("ffrepro")
+    runs = client.search_runs([experiment.experiment_id])
+    parent = [r for r in runs if r.data.tags.get("kind") == "sweep"]
+    trials = [r for r in runs if r.data.tags.get("kind") == "calibration_trial"]
+    assert len(parent) == 1 and len(trials) == 3
+    assert all(r.data.tags["mlflow.parentRunId"] == parent[0].info.run_id for r in trials)
+    tagged = [r for r in trials if r.data.tags.get("best") == "true"]
+    assert len(tagged) == 1
+    assert tagged[0].data.tags["trial"] == parent[0].data.tags["best/trial"]
+    assert set(tagged[0].data.metrics) >= {"distance", "log_ratio/q/off"}
