@@ -12,6 +12,7 @@ from pathlib import Path
 import optuna
 import pytest
 from optuna.distributions import CategoricalDistribution
+from omegaconf import OmegaConf
 from optuna.trial import TrialState
 
 from ffrepro.calibration.search import Search, complete
@@ -62,29 +63,33 @@ def stored_trials(cwd: Path, name="calibration_smoke"):
 
 @pytest.mark.slow
 def test_interrupted_search_continues_the_same_study(tmp_path):
-    proc = run_search(tmp_path, "calibration.trials=3", "calibration.batch_trials=1", wait=False)
-    lines = []
-    for line in proc.stdout:  # stop it once the first trial is done and the next one runs
+    args = ("calibration.trials=3", "calibration.batch_trials=1")
+    proc = run_search(tmp_path, *args, wait=False)
+    lines, first_done = [], False
+    for line in proc.stdout:  # once a trial is done, stop it while the next trial's jobs run
         lines.append(line)
-        if line.startswith("calibration: 1 of 3 trials done"):
-            time.sleep(3)
+        first_done = first_done or line.startswith("calibration: 1 of 3 trials done")
+        if first_done and "Launching" in line:
+            time.sleep(1)
             proc.send_signal(signal.SIGINT)
             break
     proc.communicate(timeout=300)
     assert proc.returncode != 0, "".join(lines)[-2000:]
     first = stored_trials(tmp_path)
-    assert [t.state for t in first if t.state == TrialState.COMPLETE] == [TrialState.COMPLETE]
+    kept = [(t.number, t.value) for t in first if t.state == TrialState.COMPLETE]
     stopped = [t for t in first if t.state != TrialState.COMPLETE]
+    assert kept and len(kept) < 3
     assert stopped and all(t.state == TrialState.FAIL for t in stopped)
 
-    out = run_search(tmp_path, "calibration.trials=3", "calibration.batch_trials=1")
+    out = run_search(tmp_path, *args)
     trials = stored_trials(tmp_path)
     done = [t for t in trials if t.state == TrialState.COMPLETE]
-    assert len(done) == 3, out[-2000:]  # the first run's trial counts, once
-    assert done[0].number == first[0].number and done[0].value == first[0].value
-    # each stopped reading ran again exactly once, before any new one
-    assert [t.params for t in trials[len(first):len(first) + len(stopped)]] == \
-        [t.params for t in stopped]
+    assert len(done) == 3, out[-2000:]  # the first run's trials count, once each
+    assert [(t.number, t.value) for t in done[:len(kept)]] == kept
+    # each stopped reading ran again, once, before any new one
+    again = trials[len(first):len(first) + len(stopped)]
+    assert [t.params for t in again] == [t.params for t in stopped]
+    assert [t.state for t in again] == [TrialState.COMPLETE] * len(stopped)
     report = json.loads((tmp_path / "reports" / "calibration_smoke" / "run.json").read_text())
     assert report["trials"] == 3 and report["maps_held_out"] == ["2"]
 
@@ -101,11 +106,18 @@ def test_smoke_search_end_to_end(tmp_path):
     rows = (report / "trials.csv").read_text().splitlines()
     assert len(rows) == 1 + 3 and all(",COMPLETE," in r for r in rows[1:])
     assert (report / "calibration.png").stat().st_size > 0
-    # the best reading runs as a config group
+    # the best reading runs as a config group, and sets what best.yaml says
     best = subprocess.run(
-        [sys.executable, "-m", "ffrepro", "--cfg", "job", "experiment=smoke", "--config-dir",
-         str(report), "+reading=best"], cwd=tmp_path, capture_output=True, text=True)
+        [sys.executable, "-m", "ffrepro", "--config-dir", str(report), "--cfg", "job",
+         "experiment=smoke", "fear_field.n_steps=7", "+reading=best"],
+        cwd=tmp_path, capture_output=True, text=True)  # fmt: skip
     assert best.returncode == 0, best.stderr
+    reading = OmegaConf.load(report / "reading" / "best.yaml")
+    composed = OmegaConf.create(best.stdout)
+    assert reading.fear_field.n_steps in (1, 100)
+    for section, values in reading.items():
+        for key, value in values.items():
+            assert composed[section][key] == value, (section, key)
     client = MlflowClient(f"sqlite:///{tmp_path}/mlflow/mlflow.db")
     experiment = client.get_experiment_by_name("ffrepro")
     runs = client.search_runs([experiment.experiment_id])

@@ -4,7 +4,7 @@ import pytest
 from omegaconf import OmegaConf
 
 from ffrepro.calibration import space
-from ffrepro.calibration.search import CalibrationError, check, progress_line
+from ffrepro.calibration.search import CalibrationError, check, check_defaults, progress_line
 
 
 def readings(**entries):
@@ -74,3 +74,12 @@ def test_progress_line():
         "calibration: 12 of 80 trials done in 5 min 03 s, best 0.412 (trial 7), "
         "about 34 min 20 s left")  # 303 s / 10 trials x 68 left = 2060 s
     assert progress_line(80, 80, (7, 0.4), 60.0, 80).endswith("best 0.400 (trial 7)")
+
+
+def test_a_default_that_is_not_the_configs_is_refused(make_cfg):
+    cfg = make_cfg("experiment=calibration")
+    check_defaults(cfg, check(cfg.calibration))  # the shipped search starts at the method
+    cfg.calibration.space.n_steps.default = 200
+    with pytest.raises(CalibrationError, match=r"space\.n_steps\.default=200: the config has "
+                       r"fear_field\.n_steps=800"):
+        check_defaults(cfg, check(cfg.calibration))

@@ -19,10 +19,10 @@ class CalibrationCallback(SweepCallback):
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
         """A calibration section that cannot be searched stops in one line, before the parent
         run opens."""
-        from ffrepro.calibration.search import CalibrationError, check
+        from ffrepro.calibration.search import CalibrationError, check, check_defaults
 
         try:
-            check(config.calibration)
+            check_defaults(config, check(config.calibration))
         except CalibrationError as err:
             print(f"ffrepro: {err}", file=sys.stderr)
             sys.exit(2)

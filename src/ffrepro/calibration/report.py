@@ -6,7 +6,7 @@
   (fANOVA); the claims' verdicts under both readings; the implied counts (each cell's k and N);
 - ``trials.csv``: every trial's reading, distance, per-cell log ratios and state;
 - ``reading/best.yaml``: the best reading as a config a user runs
-  (``python -m ffrepro -m agent=all curriculum=on,off --config-dir reports/calibration
+  (``python -m ffrepro --config-dir reports/calibration -m agent=all curriculum=on,off
   +reading=best``);
 - ``calibration.png``: the distance per trial with the best so far, and per cell ours against
   the paper's (log scale) at the defaults and at the best, on the held-out maps;
@@ -132,8 +132,8 @@ def write_summary(out: Path, outcome: dict, info: dict) -> Path:
               f"fitted, {held['best']['distance']:.3f} held out. As overrides:", "",
               "```", " ".join(o for os_ in outcome["readings"].values() for o in os_) or
               "(the defaults)", "```", "",
-              "Or: `python -m ffrepro -m agent=all curriculum=on,off --config-dir "
-              "reports/calibration +reading=best`.", "",
+              "Or: `python -m ffrepro --config-dir reports/calibration -m agent=all "
+              "curriculum=on,off +reading=best`.", "",
               "## Which readings matter (fANOVA importances)", ""]  # fmt: skip
     if outcome.get("importances"):
         lines += ["| reading | importance |", "|---|---|"]

@@ -67,6 +67,20 @@ def check(cal: DictConfig) -> list[space.Reading]:
         raise CalibrationError(str(err)) from None
 
 
+def check_defaults(config: DictConfig, readings: list[space.Reading]) -> None:
+    """A reading of one key must default to the config's value: the first trial is the
+    method's reading."""
+    for r in readings:
+        if r.kind == "options" or not r.override.endswith("={value}"):
+            continue
+        key = r.override.removesuffix("={value}")
+        value = OmegaConf.select(config, key, default=None)
+        if value is not None and space.text(value) != space.text(r.default):
+            raise CalibrationError(
+                f"calibration.space.{r.name}.default={space.text(r.default)}: the config has "
+                f"{key}={space.text(value)}; the first trial is the method's reading")
+
+
 def map_overrides(m, reading: list[str]) -> list[str]:
     """The job's map: a generated seed, or the shipped lake (whose job takes no generator
     settings: a hole-fraction reading is about the generated maps)."""
@@ -135,6 +149,7 @@ class Search:
         self.config, self.launcher, self.fixed = config, launcher, fixed
         self.cal = config.calibration
         self.readings = check(self.cal)
+        check_defaults(config, self.readings)
         self.sweep_dir = Path(str(config.hydra.sweep.dir))
         self.next_job = 0
         self.started = time.time()

@@ -53,10 +53,10 @@ class Reading:
             return []
         if self.kind == "options":
             return list(self.options[value])
-        return [self.override.replace("{value}", _text(value))]
+        return [self.override.replace("{value}", text(value))]
 
 
-def _text(value) -> str:
+def text(value) -> str:
     """A value as an override writes it (``true``, ``0.1``, ``[1,2]``)."""
     if isinstance(value, bool):
         return str(value).lower()
@@ -86,7 +86,7 @@ def readings(space: DictConfig) -> list[Reading]:
         options = None
         if kind == "choices":
             values = tuple(OmegaConf.to_container(spec.choices))
-            if len(values) < 2 or len({_text(v) for v in values}) != len(values):
+            if len(values) < 2 or len({text(v) for v in values}) != len(values):
                 raise SpaceError(f"{where}.choices: give at least two distinct values")
             ok = default in values
         elif kind == "options":
