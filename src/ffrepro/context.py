@@ -26,7 +26,8 @@ from ffrepro.store import Store, key_of
 
 #: Keys that cannot change what a job stores (what to run, where, what to log and report, how to
 #: judge it afterwards, the study's labels): in neither key.
-NOT_RESULTS = ("stage", "paths", "store", "report", "tracking", "metrics", "study", "hydra")
+NOT_RESULTS = ("stage", "paths", "store", "report", "tracking", "metrics", "study", "calibration",
+               "hydra")  # fmt: skip
 
 #: Keys only the runtime (§8.2) reads: in the runtime key, not the pretraining's, so a sweep over
 #: them pretrains once. A new runtime-only key is declared by adding it here.
