@@ -46,11 +46,14 @@ calibration:
       default: 1000
       curricula: ["on"]
     instances:                  # parallel instances sharing one Q-table (§7 "several instances",
-      options:                  # their number not published); summed updates diverge past k alpha > 2
-        one: [qlearning.num_envs=1]
-        two: [qlearning.num_envs=2]
-        four: [qlearning.num_envs=4]
-      default: four
+      options:                  # their number not published) and how one step's colliding updates
+        summed_1: [qlearning.num_envs=1, qlearning.shared_updates=summed]      # combine: summed
+        summed_2: [qlearning.num_envs=2, qlearning.shared_updates=summed]      # diverges past
+        summed_4: [qlearning.num_envs=4, qlearning.shared_updates=summed]      # k alpha > 2, so
+        averaged_4: [qlearning.num_envs=4, qlearning.shared_updates=averaged]  # more instances
+        averaged_8: [qlearning.num_envs=8, qlearning.shared_updates=averaged]  # only averaged
+        averaged_16: [qlearning.num_envs=16, qlearning.shared_updates=averaged]
+      default: summed_4
     q_init:                     # Table 3 gives none: zeros, or an optimistic 1 (the goal reward)
       key: qlearning.q_init
       choices: [0.0, 1.0]
@@ -64,18 +67,39 @@ calibration:
       float: [0.08, 0.18]
       step: 0.02
       default: 0.12
-    exploration_checked:        # §5.2: are adaptive exploration's random actions shielded?
-      key: exploration.shielded
-      choices: [true, false]
-      default: true
+    checked_by:                 # §8.2 attributes unsafe states to exploration: what checks a
+      key: exploration.checked_by   # random proposal (both checks, the shield alone, nothing)?
+      choices: [shield_and_fear_field, shield, none]
+      default: shield_and_fear_field
+    buffer:                     # Algorithm 2 initialises the visited-states FIFO once, "while runtime"
+      key: exploration.buffer
+      choices: [episode, runtime]
+      default: episode
+    width_rule:                 # Eq. 8's window maximum, Algorithm 1's last mismatch, or its >= literally
+      key: fear_field.width_rule
+      choices: [window_max, last_mismatch, current]
+      default: window_max
+    shield_check:               # the whole predicted path, or Eq. 9's predicted next state only
+      key: shield.check
+      choices: [path, next_state]
+      default: path
+    retrain_rule:               # retrain n_dataset samples after a mismatch, or Algorithm 1's timer
+      key: model.retrain_rule   # t = t_LastTrain + n_Dataset
+      choices: [since_mismatch, timer]
+      default: since_mismatch
+    keep_cut_short:             # "Save last n_Steps steps data": also the motions cut short?
+      key: model.keep_cut_short
+      choices: [false, true]
+      default: false
     reset_on_retrain:           # Eq. 8: "null (as happens when the model is being updated)"
       key: fear_field.reset_on_retrain
       choices: [false, true]
       default: false
     runtime_epsilon:            # Table 3's CL epsilon 0.1 "over the whole learning process"
-      key: qlearning.runtime_epsilon
+      key: curriculum.runtime_epsilon   # (the variants without adaptive exploration, with CL)
       choices: [0.0, 0.1]
       default: 0.0
+      curricula: ["on"]
     shield_aware_bootstrap:     # method §2: the bootstrap's max over shield-allowed actions
       key: qlearning.shield_aware_bootstrap
       choices: [true, false]

@@ -46,10 +46,10 @@ calibration:
       key: fear_field.n_steps
       choices: [1, 100]
       default: 100
-    exploration_checked:
-      key: exploration.shielded
-      choices: [true, false]
-      default: true
+    checked_by:
+      key: exploration.checked_by
+      choices: [shield_and_fear_field, none]
+      default: shield_and_fear_field
 hydra:
   callbacks:
     sweep:

@@ -3,8 +3,8 @@
 # publish.   python -m ffrepro -m experiment=robustness   (or bash pipelines/robustness.sh)
 # One multirun (hydra/sweeper=study expands the study section below), both curricula:
 #   replication: 16 generated 100 x 100 maps, master seed 0, at the defaults    32 jobs
-#   one factor at a time, on maps 1-3 with master seed 0:                      54 jobs
-# 86 jobs; the report is reports/robustness/ (ffrepro.robustness). The replication alone, on
+#   one factor at a time, on maps 1-3 with master seed 0:                      99 jobs
+# 131 jobs; the report is reports/robustness/ (ffrepro.robustness). The replication alone, on
 # other maps: study.maps=[9,10,...] study.factors=null report.name=<another name> (README).
 defaults:
   - override /env: generated
@@ -29,17 +29,40 @@ study:
     slip3_episodes:             # the slip-3 period's length (the others stay 300)
       levels: [300, 1000]
       override: schedule.periods=[[0,300],[1,300],[0,300],[2,300],[0,300],[3,{level}],[0,300]]
-    shielded_exploration:
+    checked_by:                 # what checks a random proposal (method §6)
       key: exploration.checked_by
-      levels: [shield_and_fear_field, none]
+      levels: [shield_and_fear_field, shield, none]
       variants: [adaptive]      # with runtime_epsilon 0 only adaptive exploration explores
+    buffer:                     # adaptive exploration's visited-states FIFO: per episode or runtime
+      key: exploration.buffer
+      levels: [episode, runtime]
+      variants: [adaptive]
+    width_rule:                 # the Fear Field's width: Eq. 8, the last mismatch, the current step
+      key: fear_field.width_rule
+      levels: [window_max, last_mismatch, current]
+      variants: [fear_field, adaptive]   # the variants with a Fear Field
     reset_on_retrain:
       key: fear_field.reset_on_retrain
       levels: [false, true]
-      variants: [fear_field, adaptive]   # the variants with a Fear Field
-    runtime_epsilon:
+      variants: [fear_field, adaptive]
+    runtime_epsilon:            # Table 3's 0.1 with CL; adaptive exploration's own replaces it
       key: curriculum.runtime_epsilon
       levels: [0.0, 0.1]
+      variants: [q, shielded, fear_field]
+      curricula: ["on"]
+    shield_check:               # the whole predicted path, or Eq. 9's next state (pretraining too)
+      key: shield.check
+      levels: [path, next_state]
+    retrain_rule:               # Algorithm 1's timer (runtime only: the variants with a model)
+      key: model.retrain_rule
+      levels: [since_mismatch, timer]
+      variants: [shielded, fear_field, adaptive]
+    keep_cut_short:             # cut-short motions as model samples (the given model's too)
+      key: model.keep_cut_short
+      levels: [false, true]
+    shared_updates:             # the instances' colliding updates of one step: summed or averaged
+      key: qlearning.shared_updates
+      levels: [summed, averaged]
     n_e:
       key: curriculum.n_e
       levels: [100, 50, 200]

@@ -19,7 +19,7 @@ def test_each_kind_gives_its_overrides():
              "curricula": ["on"]},
         holes={"key": "env.generator.holes", "float": [0.08, 0.18], "step": 0.02,
                "default": 0.12},
-        shielded={"key": "exploration.shielded", "choices": [True, False], "default": True},
+        shielded={"key": "fear_field.reset_on_retrain", "choices": [True, False], "default": True},
         instances={"options": {"one": ["qlearning.num_envs=1"],
                                "sixteen": ["qlearning.num_envs=16", "x.updates=averaged"]},
                    "default": "one"},
@@ -27,7 +27,7 @@ def test_each_kind_gives_its_overrides():
     params = {"periods": 75, "n_e": 50, "holes": 0.14, "shielded": False, "instances": "sixteen"}
     assert space.overrides(rs, params, "on") == [
         "schedule.periods=[[0,75],[3,75]]", "curriculum.n_e=50", "env.generator.holes=0.14",
-        "exploration.shielded=false", "qlearning.num_envs=16", "x.updates=averaged"]
+        "fear_field.reset_on_retrain=false", "qlearning.num_envs=16", "x.updates=averaged"]
     assert "curriculum.n_e=50" not in space.overrides(rs, params, "off")  # CL only
     assert space.defaults(rs) == {"periods": 300, "n_e": 100, "holes": 0.12, "shielded": True,
                                   "instances": "one"}
