@@ -7,6 +7,7 @@ from pathlib import Path
 from gymnasium.envs.registration import register, registry
 
 from ffrepro import folders
+from ffrepro.calibration import space
 
 __version__ = "0.1.0"
 
@@ -48,9 +49,10 @@ def use_versioned_numba_cache() -> None:
         numba.config.CACHE_DIR = str(cache_home / "ffrepro" / "numba" / source_hash())
 
 
-# ${ffrepro.fresh:...} in conf/config.yaml: registered at import, as launcher processes compose
-# the config again.
+# ${ffrepro.fresh:...} in conf/config.yaml and ${ffrepro.with_cl:...} in a calibration's reading:
+# registered at import, as launcher processes compose the config again.
 folders.register()
+space.register()
 
 if ENV_ID not in registry:
     # TimeLimit truncates (at the paper's N_steps = 300 unless gym.make gets max_episode_steps)

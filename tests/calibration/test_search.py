@@ -109,7 +109,7 @@ def test_smoke_search_end_to_end(tmp_path):
     # the best reading runs as a config group, and sets what best.yaml says
     best = subprocess.run(
         [sys.executable, "-m", "ffrepro", "--config-dir", str(report), "--cfg", "job",
-         "experiment=smoke", "fear_field.n_steps=7", "+reading=best"],
+         "experiment=smoke", "+reading=best"],
         cwd=tmp_path, capture_output=True, text=True)  # fmt: skip
     assert best.returncode == 0, best.stderr
     reading = OmegaConf.load(report / "reading" / "best.yaml")

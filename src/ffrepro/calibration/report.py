@@ -25,6 +25,7 @@ from omegaconf import DictConfig
 
 from ffrepro.agents.variants import variant_label
 from ffrepro.calibration.objective import CURRICULA
+from ffrepro.calibration.space import WITH_CL
 from ffrepro.paper import TABLE2
 
 COLUMN = {"off": "W/o CL", "on": "W/ CL"}
@@ -130,8 +131,11 @@ def write_summary(out: Path, outcome: dict, info: dict) -> Path:
     lines += ["", "## The best reading", "",
               f"Trial {outcome['best']['number']}, distance {outcome['best']['distance']:.3f} "
               f"fitted, {held['best']['distance']:.3f} held out. As overrides:", "",
-              "```", " ".join(o for os_ in outcome["readings"].values() for o in os_) or
+              "```", " ".join(o for os_, _ in outcome["readings"].values() for o in os_) or
               "(the defaults)", "```", "",
+              "(A reading marked for the curriculum only applies to the curriculum-on jobs: "
+              f"{', '.join(k for k, (_, cl) in outcome['readings'].items() if cl) or 'none'}.)",
+              "",
               "Or: `python -m ffrepro --config-dir reports/calibration -m agent=all "
               "curriculum=on,off +reading=best`.", "",
               "## Which readings matter (fANOVA importances)", ""]  # fmt: skip
@@ -185,11 +189,12 @@ def write_reading(out: Path, outcome: dict) -> Path:
     from omegaconf import OmegaConf
 
     overlay = OmegaConf.create()
-    for overrides in outcome["readings"].values():
+    for name, (overrides, cl_only) in outcome["readings"].items():
+        defaults = dict(o.split("=", 1) for o in outcome["default_readings"][name])
         for o in overrides:
             key, value = o.split("=", 1)
-            if key == "env":  # (a config group: only the held-out lake100's jobs set it)
-                continue
+            if cl_only:  # the method's value without the curriculum
+                value = f"${{{WITH_CL}:{value},{defaults[key]}}}"
             OmegaConf.update(overlay, key, _value(value), force_add=True)
     path = out / "reading" / "best.yaml"
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -200,10 +205,11 @@ def write_reading(out: Path, outcome: dict) -> Path:
 
 
 def _value(text: str):
-    """An override's value as YAML reads it (``true``, ``0.1``, ``[[0,300],[1,300]]``)."""
+    """An override's value as YAML reads it (``true``, ``0.1``, ``[[0,300],[1,300]]``; an
+    interpolation stays a string)."""
     import yaml
 
-    return yaml.safe_load(text)
+    return text if text.startswith("${") else yaml.safe_load(text)
 
 
 def figure(out: Path, outcome: dict) -> Path:

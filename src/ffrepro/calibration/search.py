@@ -339,7 +339,9 @@ class Search:
             "sampler": f"TPESampler(seed={self.cal.sampler_seed}, "
                        f"n_startup_trials={self.cal.startup_trials}, constant_liar=True)",
             "space": OmegaConf.to_container(self.cal.space, resolve=True),
-            "readings": {r.name: r.overrides(best.params[r.name]) for r in self.readings},
+            "readings": {r.name: (r.overrides(best.params[r.name]), r.curricula == ("on",))
+                         for r in self.readings},
+            "default_readings": {r.name: r.overrides(r.default) for r in self.readings},
             "fit_maps": list(self.cal.fit_maps),
             "heldout_maps": [str(m) for m in self.cal.heldout_maps],
             "tests": int(self.config.tests),

@@ -9,7 +9,8 @@ trial) and one of
   together, e.g. ``qlearning.num_envs`` beyond 4 only with averaged updates).
 
 ``curricula: [on]`` applies an entry to the curriculum-on jobs only (a curriculum's ``n_e`` means
-nothing without one).
+nothing without one). In a config file such a value is ``${ffrepro.with_cl:<with CL>,<without>}``
+(:func:`with_cl`), as the report's ``reading/best.yaml`` writes it.
 """
 
 from __future__ import annotations
@@ -133,3 +134,17 @@ def overrides(space: list[Reading], params: dict, curriculum: str | None = None)
     """A trial's overrides for a job of ``curriculum`` (None: every entry's), in the space's
     order (a later entry may refine an earlier one)."""
     return [o for r in space for o in r.overrides(params[r.name], curriculum)]
+
+
+WITH_CL = "ffrepro.with_cl"
+
+
+def with_cl(on, off, *, _root_):
+    """``${ffrepro.with_cl:a,b}``: ``a`` in a job with the curriculum, ``b`` without."""
+    return on if _root_.curriculum.enabled else off
+
+
+def register() -> None:
+    """Make ``${ffrepro.with_cl:...}`` known to OmegaConf (before Hydra composes a config)."""
+    if not OmegaConf.has_resolver(WITH_CL):
+        OmegaConf.register_new_resolver(WITH_CL, with_cl)
