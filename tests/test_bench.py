@@ -54,3 +54,13 @@ def test_a_jobs_overhead_is_its_wall_time_less_what_its_summary_times(tmp_path):
     assert out["job1_cl_off_wall_seconds"] == 20.0
     assert out["job0_cl_on_logging_seconds"] == 1.5  # MLflow's part, where the job timed it
     assert "job1_cl_off_logging_seconds" not in out
+
+
+def test_the_machine_scale_is_gymnasiums_rate_over_the_reference_rate():
+    from ffrepro.bench import bench_env
+    from ffrepro.envs.maps import load_map
+    from ffrepro.envs.world import build_world
+
+    out = bench_env(build_world(load_map("lake12")), lanes=2, steps=50, gym_steps=300)
+    # 150,000 steps/s is scale 1: a time of t seconds here is t * scale seconds at that rate
+    assert out["machine_scale_to_150k"] * 150_000 == pytest.approx(out["env_gymnasium_steps_per_s"])

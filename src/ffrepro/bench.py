@@ -2,7 +2,9 @@
 
 Measured on the shipped 100 x 100 lake with the paper's hyperparameters:
 
-- the simulation core alone (random actions), against Gymnasium's step loop;
+- the simulation core alone (random actions), against Gymnasium's step loop, whose rate over
+  150,000 steps/s is ``machine_scale_to_150k`` (these machines differ up to 2.5x from day to day:
+  a time measured in the same hour times that scale is the time at the reference rate);
 - pretraining (shielded Q-learning, curriculum) and runtime adaptation per variant: lane-steps/s
   of the compiled loops (model retraining excluded, it is timed on its own), and of the
   plain-Python reference (:mod:`ffrepro.reference`) in the same run, on a short run of the same
@@ -59,6 +61,10 @@ from ffrepro.kernels.lake import random_walk
 from ffrepro.reference import pretrain_lane, run_robot
 from ffrepro.rng import lane_seed, seed_lanes
 
+#: Gymnasium's steps per second on a quick hour of these machines (they vary up to 2.5x from day
+#: to day): times are judged scaled to it (``machine_scale_to_150k``).
+REFERENCE_GYM_RATE = 150_000
+
 
 def _timed(fn, *args) -> float:
     start = time.perf_counter()
@@ -99,6 +105,8 @@ def bench_env(world, lanes: int, steps: int, gym_steps: int) -> dict[str, float]
         "env_core_lane_steps_per_s": lanes * steps / dt,
         "env_gymnasium_steps_per_s": gym_steps / dt_gym,
         "env_core_over_gymnasium": (lanes * steps / dt) / (gym_steps / dt_gym),
+        # this hour's machine against the reference rate: a time t here is t * scale there
+        "machine_scale_to_150k": gym_steps / dt_gym / REFERENCE_GYM_RATE,
     }
 
 
