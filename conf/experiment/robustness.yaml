@@ -20,7 +20,7 @@ study:
   factor: null                  # a job's labels, set by the sweeper (null: the replication)
   level: null
   maps: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16]   # env.generator.seed of the
-                                # replication (2024 is lake100); many maps, one seed: maps vary more
+                                # replication (2024 is lake100); one seed: verdicts count maps
   seeds: [0]                    # master seeds of the replication; the factors run with the first
   curricula: ["on", "off"]
   factor_maps: [1, 2, 3]        # the maps each factor's levels run on
