@@ -20,7 +20,7 @@ from test_pipeline import ffrepro  # the CLI in a subprocess
 def test_the_study_runs_the_replication_then_each_factor_level_once(make_cfg):
     cfg = make_cfg("experiment=robustness")
     jobs = grid.jobs(cfg)
-    assert len({tuple(sorted(j)) for j in jobs}) == len(jobs) == 86  # no job twice
+    assert len({tuple(sorted(j)) for j in jobs}) == len(jobs) == 131  # no job twice
     replication = [j for j in jobs if not any(o.startswith("study.factor=") for o in j)]
     # the replication: 16 maps with one master seed (the 32 jobs of 8 maps x 2 seeds)
     assert len(replication) == 32
@@ -38,14 +38,22 @@ def test_the_study_runs_the_replication_then_each_factor_level_once(make_cfg):
 
     # the default level is the replication's: never run again
     assert not [j for j in jobs if "study.level=0.12" in j or "curriculum.n_e=100" in j]
-    # curriculum.n_e: 2 levels x 3 maps, with CL only; shielded: 1 level x 3 maps x 2 curricula,
-    # the adaptive variant alone
+    # curriculum.n_e: 2 levels x 3 maps, with CL only; checked_by: 2 levels x 3 maps x 2
+    # curricula, the adaptive variant alone
     assert len(of("n_e")) == 6 and all("curriculum=on" in j for j in of("n_e"))
-    shielded = of("shielded_exploration")
-    assert len(shielded) == 6 and all("exploration.checked_by=none" in j and
-                                      "~agent.variants.q" in j and
+    checked = of("checked_by")
+    assert len(checked) == 12 and all("~agent.variants.q" in j and
                                       "~agent.variants.adaptive" not in j
-                                      for j in shielded)  # fmt: skip
+                                      for j in checked)  # fmt: skip
+    assert {o for j in checked for o in j if o.startswith("exploration.")} == {
+        "exploration.checked_by=shield", "exploration.checked_by=none"}
+    # runtime epsilon: Table 3's 0.1 with CL, for the variants it applies to (not adaptive's)
+    epsilon = of("runtime_epsilon")
+    assert len(epsilon) == 3 and all("curriculum=on" in j and "~agent.variants.adaptive" in j
+                                     for j in epsilon)  # fmt: skip
+    # a reading that changes pretraining runs every variant
+    assert len(of("shield_check")) == 6 and not [o for j in of("shield_check") for o in j
+                                                 if o.startswith("~agent.")]  # fmt: skip
     assert (
         "schedule.periods=[[0,300],[1,300],[0,300],[2,300],[0,300],[3,1000],[0,300]]"
         in of("slip3_episodes")[0]
@@ -61,7 +69,7 @@ def test_the_replication_alone_on_other_maps(make_cfg, switch):
                                   for k in range(9, 17) for c in ("on", "off"))  # fmt: skip
     # {} is merged into the factors by Hydra (a dict override merges): all of them still run
     cfg = make_cfg("experiment=robustness", "study.factors={}")
-    assert len(grid.jobs(cfg)) == 86
+    assert len(grid.jobs(cfg)) == 131
 
 
 def test_a_study_whose_first_level_is_not_the_default_is_refused(make_cfg):
