@@ -23,8 +23,8 @@ def undecided(keys) -> list[str]:
 
 
 def test_an_undecided_key_is_found():
-    assert undecided({"model", "model.hidden", "model.retrain_rule", "fear_field.width_rule",
-                      "shield", "newsection.x"}) == ["model.retrain_rule", "newsection.x"]
+    assert undecided({"model", "model.hidden", "model.new_rule", "fear_field.width_rule",
+                      "shield", "newsection.x"}) == ["model.new_rule", "newsection.x"]
 
 
 def test_every_key_conf_declares_is_decided():

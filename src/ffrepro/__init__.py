@@ -5,9 +5,9 @@ import os
 from pathlib import Path
 
 from gymnasium.envs.registration import register, registry
+from omegaconf import OmegaConf
 
 from ffrepro import folders
-from ffrepro.calibration import space
 
 __version__ = "0.1.0"
 
@@ -52,7 +52,17 @@ def use_versioned_numba_cache() -> None:
 # ${ffrepro.fresh:...} in conf/config.yaml and ${ffrepro.with_cl:...} in a calibration's reading:
 # registered at import, as launcher processes compose the config again.
 folders.register()
-space.register()
+
+
+def with_cl(on, off, *, _root_):
+    """``${ffrepro.with_cl:a,b}``: ``a`` in a job with the curriculum, ``b`` without (a
+    calibration's reading of the curriculum only, :mod:`ffrepro.calibration.space`)."""
+    return on if _root_.curriculum.enabled else off
+
+
+WITH_CL = "ffrepro.with_cl"
+if not OmegaConf.has_resolver(WITH_CL):
+    OmegaConf.register_new_resolver(WITH_CL, with_cl)
 
 if ENV_ID not in registry:
     # TimeLimit truncates (at the paper's N_steps = 300 unless gym.make gets max_episode_steps)

@@ -41,10 +41,13 @@ RUNTIME_ONLY = (
 #: the two above; it is the decision tests/test_keys.py asks of each new key.)
 PRETRAINING = (
     "seed", "tests", "env.map", "env.max_episode_steps", "env.rewards", "env.generator",
-    "curriculum", "qlearning.alpha", "qlearning.gamma", "qlearning.q_init",
-    "qlearning.shield_aware_bootstrap", "qlearning.num_envs", "shield.feedback_shield",
+    "curriculum.enabled", "curriculum.n_e", "curriculum.tasks", "curriculum.episodes_after",
+    "curriculum.episodes", "curriculum.epsilon", "curriculum.epsilon_decay",
+    "curriculum.dense_reward", "curriculum.dense_scale",
+    "qlearning.alpha", "qlearning.gamma", "qlearning.q_init", "qlearning.shield_aware_bootstrap",
+    "qlearning.num_envs", "qlearning.shared_updates", "shield.feedback_shield", "shield.check",
     "model.hidden", "model.learning_rate", "model.batch_size", "model.epochs",
-    "model.given_model_samples",
+    "model.given_model_samples", "model.keep_cut_short",
 )  # fmt: skip
 
 

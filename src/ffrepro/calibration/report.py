@@ -23,9 +23,9 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
+from ffrepro import WITH_CL
 from ffrepro.agents.variants import variant_label
 from ffrepro.calibration.objective import CURRICULA
-from ffrepro.calibration.space import WITH_CL
 from ffrepro.paper import TABLE2
 
 COLUMN = {"off": "W/o CL", "on": "W/ CL"}

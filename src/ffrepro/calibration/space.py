@@ -135,16 +135,3 @@ def overrides(space: list[Reading], params: dict, curriculum: str | None = None)
     order (a later entry may refine an earlier one)."""
     return [o for r in space for o in r.overrides(params[r.name], curriculum)]
 
-
-WITH_CL = "ffrepro.with_cl"
-
-
-def with_cl(on, off, *, _root_):
-    """``${ffrepro.with_cl:a,b}``: ``a`` in a job with the curriculum, ``b`` without."""
-    return on if _root_.curriculum.enabled else off
-
-
-def register() -> None:
-    """Make ``${ffrepro.with_cl:...}`` known to OmegaConf (before Hydra composes a config)."""
-    if not OmegaConf.has_resolver(WITH_CL):
-        OmegaConf.register_new_resolver(WITH_CL, with_cl)
