@@ -1,12 +1,20 @@
 #!/usr/bin/env bash
-# The paper's sweep over three master seeds on a SLURM cluster, one job per (curriculum, seed).
-# The jobs log to your team's MLflow server (README, "MLflow for a team or a cluster"): SQLite on
-# a shared filesystem is not safe for many writers. Set the partition (and account, if your site
-# needs one) for your cluster; the store of pretrainings goes on a filesystem all nodes see.
+# A sweep on a SLURM cluster, one job per (curriculum, seed), through hydra/launcher=slurm
+# (submitit). The arguments are the sweep's overrides; none: the paper's sweep over three master
+# seeds (agent=all curriculum=on,off seed=0,1,2). The cluster tests run exactly this
+# (tests/cluster). The jobs log to your team's MLflow server (README, "MLflow for a team or a
+# cluster"): SQLite on a shared filesystem is not safe for many writers. FFREPRO_STORE, the store
+# of results, must be on a filesystem all nodes see. Your site's settings:
+#   PARTITION (cpu), ACCOUNT (none), CPUS (2 a job), MEM_GB (8), TIMEOUT_MIN (60 a job),
+#   ARRAY_PARALLELISM (256: jobs running at once)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 : "${MLFLOW_TRACKING_URI:?set MLFLOW_TRACKING_URI to your MLflow server, e.g. http://mlflow-host:5000 (README)}"
-python -m ffrepro -m agent=all curriculum=on,off seed=0,1,2 \
-  hydra/launcher=submitit_slurm \
+[ $# -gt 0 ] || set -- agent=all curriculum=on,off seed=0,1,2
+python -m ffrepro -m "$@" \
+  hydra/launcher=slurm \
   hydra.launcher.partition="${PARTITION:-cpu}" \
-  hydra.launcher.cpus_per_task=2 hydra.launcher.mem_gb=8 hydra.launcher.timeout_min=60 "$@"
+  ${ACCOUNT:+hydra.launcher.account="$ACCOUNT"} \
+  hydra.launcher.cpus_per_task="${CPUS:-2}" hydra.launcher.mem_gb="${MEM_GB:-8}" \
+  hydra.launcher.timeout_min="${TIMEOUT_MIN:-60}" \
+  hydra.launcher.array_parallelism="${ARRAY_PARALLELISM:-256}"

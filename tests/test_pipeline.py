@@ -5,12 +5,8 @@ import hashlib
 import json
 import math
 import os
-import signal
-import socket
 import subprocess
 import sys
-import time
-import urllib.request
 from pathlib import Path
 
 import pytest
@@ -139,47 +135,14 @@ def test_smoke_sweep_records_parent_children_metrics_and_artifacts(tmp_path):
     assert not (tmp_path / "mlruns").exists()
 
 
-def free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
-
-
-def test_the_smoke_sweep_against_a_tracking_server(tmp_path):
+def test_the_smoke_sweep_against_a_tracking_server(tmp_path, mlflow_server):
     """A team's store: ``mlflow server`` on this machine, the sweep pointed at it by
     MLFLOW_TRACKING_URI (README, "MLflow for a team or a cluster")."""
-    port = free_port()
-    uri = f"http://127.0.0.1:{port}"
-    server = subprocess.Popen(
-        [sys.executable, "-m", "mlflow", "server", "--host", "127.0.0.1", "--port", str(port),
-         "--workers", "1", "--backend-store-uri", f"sqlite:///{tmp_path / 'server.db'}",
-         "--artifacts-destination", str(tmp_path / "server-artifacts")],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
-    )  # fmt: skip
-    try:
-        deadline = time.monotonic() + 120
-        while True:
-            try:
-                with urllib.request.urlopen(f"{uri}/health", timeout=2) as answer:
-                    if answer.status == 200:
-                        break
-            except OSError:
-                assert server.poll() is None, "mlflow server exited"
-                assert time.monotonic() < deadline, "mlflow server did not start in 120 s"
-                time.sleep(0.5)
-        work = tmp_path / "work"
-        work.mkdir()
-        ffrepro("-m", "experiment=smoke", cwd=work, env={"MLFLOW_TRACKING_URI": uri})
-        parent, _ = check_smoke_sweep(MlflowClient(tracking_uri=uri))
-        assert not (work / "mlflow").exists()  # nothing went to the local default store
-        assert any((tmp_path / "server-artifacts").rglob("summary.md"))  # served by the server
-    finally:  # the server's worker processes are in its session: end them all
-        os.killpg(server.pid, signal.SIGTERM)
-        try:
-            server.wait(timeout=15)
-        except subprocess.TimeoutExpired:
-            os.killpg(server.pid, signal.SIGKILL)
-            server.wait(timeout=15)
+    uri, artifacts = mlflow_server
+    ffrepro("-m", "experiment=smoke", cwd=tmp_path, env={"MLFLOW_TRACKING_URI": uri})
+    parent, _ = check_smoke_sweep(MlflowClient(tracking_uri=uri))
+    assert not (tmp_path / "mlflow").exists()  # nothing went to the local default store
+    assert any(artifacts.rglob("summary.md"))  # served by the server
 
 
 def test_pretraining_is_cached_across_jobs_and_later_stages_read_the_store(tmp_path):

@@ -419,12 +419,19 @@ def _process_key(pid: int) -> str | None:
 
 
 def process_tags() -> dict[str, str]:
-    """Tags naming the process that opens a run (read by :func:`reap_dead_runs`)."""
-    return {
+    """Tags naming the process that opens a run (read by :func:`reap_dead_runs`), and in a SLURM
+    job its id as submitit names it (``<array job>_<task>``; read by :func:`end_slurm_job_runs`)."""
+    tags = {
         "host": socket.gethostname(),
         "pid": str(os.getpid()),
         "process": _process_key(os.getpid()) or "",
     }
+    env = os.environ
+    if "SLURM_ARRAY_JOB_ID" in env:
+        tags["slurm_job"] = f"{env['SLURM_ARRAY_JOB_ID']}_{env.get('SLURM_ARRAY_TASK_ID', '0')}"
+    elif "SLURM_JOB_ID" in env:
+        tags["slurm_job"] = env["SLURM_JOB_ID"]
+    return tags
 
 
 def _gone(pid: int, key: str) -> bool:
@@ -504,6 +511,29 @@ def note_killed_job_runs(sweep_dir: str | Path, experiment_name: str) -> None:
                 _KILLED.append(run.info.run_id)
     except Exception as err:  # the store may be what failed: the line says what it can
         print(f"ffrepro: could not read the sweep's job runs: {err}", file=sys.stderr)
+
+
+def end_slurm_job_runs(sweep_dir: str | Path, experiment_name: str, slurm_job: str) -> list[str]:
+    """The sweep's job runs of the SLURM job ``slurm_job``, which SLURM ended: one the job left
+    RUNNING (killed) is marked KILLED now. Returns ``MLflow run <id> ended <status>`` each. A store
+    that fails is said in the list."""
+    parent = parent_run_id(sweep_dir)
+    if parent is None:
+        return []
+    try:
+        client = _client()
+        experiment = client.get_experiment_by_name(experiment_name)
+        query = f"tags.mlflow.parentRunId = '{parent}' and tags.slurm_job = '{slurm_job}'"
+        ended = []
+        for run in client.search_runs([experiment.experiment_id], query, max_results=1000):
+            status = run.info.status
+            if status == "RUNNING":
+                client.set_terminated(run.info.run_id, KILLED)
+                status = f"{KILLED} (left RUNNING)"
+            ended.append(f"MLflow run {run.info.run_id} ended {status}")
+        return ended
+    except Exception as err:  # the store may be what failed: the line says what it can
+        return [f"its MLflow runs could not be read ({err})"]
 
 
 def opened(run_id: str) -> None:

@@ -58,6 +58,7 @@ AccountingStorageType=accounting_storage/slurmdbd
 AccountingStorageHost=$host
 ReturnToService=2
 KillWait=10
+DefMemPerCPU=1024
 MinJobAge=60
 $node
 PartitionName=debug Nodes=$host Default=YES MaxTime=INFINITE State=UP

@@ -1,0 +1,73 @@
+"""``hydra/launcher=slurm`` (``pipelines/cluster.sh``): Hydra's submitit SLURM launcher, with every
+key of ``hydra/launcher=submitit_slurm``, and a job that SLURM ends handled as the parallel
+launcher handles a worker that dies.
+
+A job that ends without its result (``scancel``, its time limit, a lost node) fails in one line
+that names its SLURM job, how it ended and its MLflow runs: the job's own handler ends its run
+KILLED on SLURM's SIGTERM (:func:`ffrepro.tracking.stop_on_signals`), FAILED on submitit's
+time-limit signal (SIGUSR2, ``signal_delay_s`` before the limit), and a run the job could not end
+(SIGKILL) is marked KILLED here. The sweep's parent run fails at once, the other jobs go on, and
+the sweep then exits with 1 and builds no report. (Submitit's own launcher raises at the first
+such job, with a traceback, and leaves the parent run RUNNING.)
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+
+from hydra.core.utils import JobReturn, JobStatus, filter_overrides
+from hydra_plugins.hydra_submitit_launcher.submitit_launcher import SlurmLauncher as Submitit
+
+
+class SlurmLauncher(Submitit):
+    def launch(self, job_overrides: Sequence[Sequence[str]], initial_job_idx: int
+               ) -> Sequence[JobReturn]:  # fmt: skip
+        import submitit
+
+        jobs = []
+        real_map_array = submitit.AutoExecutor.map_array
+
+        def map_array(executor, *args):  # the plugin's submission, its jobs kept here
+            jobs.extend(real_map_array(executor, *args))
+            return []
+
+        submitit.AutoExecutor.map_array = map_array
+        try:
+            super().launch(job_overrides, initial_job_idx)
+        finally:
+            submitit.AutoExecutor.map_array = real_map_array
+        results = [
+            self._result(job, initial_job_idx + i, overrides)
+            for i, (job, overrides) in enumerate(zip(jobs, job_overrides, strict=True))
+        ]
+        if None in results:  # (said in one line each; the sweep's parent run has failed)
+            sys.exit(1)
+        return results
+
+    def _result(self, job, idx: int, overrides: Sequence[str]) -> JobReturn | None:
+        """The job's result; None, in one line, when it failed or SLURM ended it first."""
+        from submitit.core.utils import UncompletedJobError
+
+        try:
+            result = job.results()[0]
+        except UncompletedJobError:  # no result: SLURM ended the job
+            how = f"SLURM job {job.job_id} ended {job.state}"
+        else:
+            if result.status != JobStatus.FAILED:
+                return result
+            err = result._return_value  # (submitit's time-limit signal raises in the job)
+            last = (str(err).strip().splitlines() or [""])[-1]
+            how = f"{type(err).__name__}: {last} (SLURM job {job.job_id})"
+        from ffrepro import tracking
+        from ffrepro.sweep import fail_sweep
+
+        assert self.config is not None
+        runs = tracking.end_slurm_job_runs(
+            self.config.hydra.sweep.dir, self.config.tracking.experiment, job.job_id
+        )
+        print(f"ffrepro: job {idx} ({' '.join(filter_overrides(overrides))}) failed: {how}"
+              f"{'; ' + ', '.join(runs) if runs else ''} (log: {job.paths.stderr})",
+              file=sys.stderr, flush=True)  # fmt: skip
+        fail_sweep(self.config.hydra.sweep.dir, self.config.tracking)
+        return None
