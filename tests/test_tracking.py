@@ -188,3 +188,42 @@ def test_store_entries_are_linked_into_a_local_artifact_store_and_other_files_co
     assert (folder / "runtime" / "entry.npz").samefile(entry) and entry.stat().st_nlink == 2
     assert not (folder / "table.csv").samefile(table)
     assert (folder / "table.csv").read_text() == "a,b"
+
+
+@pytest.mark.skipif(bool(tracking.USER_URI), reason="MLFLOW_TRACKING_URI set by the user")
+def test_the_runs_of_a_job_slurm_ended_are_named_and_one_left_running_is_killed(
+    tmp_path, monkeypatch
+):
+    """hydra/launcher=slurm: a job that SLURM ended ended its run KILLED itself (SIGTERM), or left
+    it RUNNING (SIGKILL): the sweep's main process names the first and marks the second KILLED,
+    finding them by their SLURM job's tag (submitit's ``<array job>_<task>``); another job's run
+    is left alone."""
+    for name in ("SLURM_JOB_ID", "SLURM_ARRAY_JOB_ID", "SLURM_ARRAY_TASK_ID"):
+        monkeypatch.delenv(name, raising=False)
+    assert "slurm_job" not in tracking.process_tags()
+    monkeypatch.setenv("SLURM_JOB_ID", "9")
+    assert tracking.process_tags()["slurm_job"] == "9"
+    experiment_id = tracking.setup(OmegaConf.create({"root": str(tmp_path), "experiment": "s"}))
+    sweep = tmp_path / "sweep"
+    sweep.mkdir()
+    parent = tracking.start_sweep(experiment_id, "sweep", {}, {})
+    (sweep / tracking.PARENT_FILE).write_text(parent)
+    client = MlflowClient()
+    runs = {}
+    for job, status in (("7_0", "KILLED"), ("7_1", "RUNNING"), ("8_1", "RUNNING")):
+        array, task = job.split("_")
+        monkeypatch.setenv("SLURM_ARRAY_JOB_ID", array)
+        monkeypatch.setenv("SLURM_ARRAY_TASK_ID", task)
+        tags = tracking.process_tags() | {"mlflow.parentRunId": parent}
+        runs[job] = client.create_run(experiment_id, tags=tags).info.run_id
+        if status != "RUNNING":
+            client.set_terminated(runs[job], status)
+    assert tracking.end_slurm_job_runs(sweep, "s", "7_0") == [
+        f"MLflow run {runs['7_0']} ended KILLED"
+    ]
+    assert tracking.end_slurm_job_runs(sweep, "s", "7_1") == [
+        f"MLflow run {runs['7_1']} ended KILLED (left RUNNING)"
+    ]
+    assert client.get_run(runs["7_1"]).info.status == "KILLED"
+    assert client.get_run(runs["8_1"]).info.status == "RUNNING"
+    tracking.end_run(parent, tracking.FINISHED)

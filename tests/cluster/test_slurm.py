@@ -60,8 +60,8 @@ def local(work: Path, *overrides: str) -> None:
 
 def slurm_states(sweep: Path) -> dict[str, str]:
     """SLURM's state of each job submitit ran for the sweep (its ``.submitit/<job id>``)."""
-    ids = [p.name for p in (sweep / ".submitit").iterdir() if "_" in p.name]
-    out = subprocess.run(["sacct", "-n", "-X", "-P", "-o", "JobID,State", *[f"-j{i}" for i in ids]],
+    ids = [p.name for p in (sweep / ".submitit").iterdir() if p.is_dir() and "_" in p.name]
+    out = subprocess.run(["sacct", "-n", "-X", "-P", "-o", "JobID,State", "-j", ",".join(ids)],
                          capture_output=True, text=True, check=True).stdout  # fmt: skip
     states = dict(line.split("|", 1) for line in out.splitlines())
     return {i: states.get(i, "not in sacct") for i in ids}
