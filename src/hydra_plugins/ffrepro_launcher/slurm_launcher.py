@@ -25,10 +25,13 @@ class SlurmLauncher(Submitit):
                ) -> Sequence[JobReturn]:  # fmt: skip
         import submitit
 
+        # The plugin's launch builds the executor from the config, submits the job array and
+        # waits for each result in turn, raising at the first job without one. Here it only
+        # submits: its map_array keeps the jobs and hands it none to wait for.
         jobs = []
         real_map_array = submitit.AutoExecutor.map_array
 
-        def map_array(executor, *args):  # the plugin's submission, its jobs kept here
+        def map_array(executor, *args):
             jobs.extend(real_map_array(executor, *args))
             return []
 
