@@ -280,7 +280,7 @@ def _runtime_lane(next_state, reward, flags, moved, tabs, slips, prm, rt, ep, la
                 armed, since = mismatch, since + 1
             elif not armed and mismatch:
                 armed, since = True, 0
-            if not f or prm.keep_cut_short:  # a motion cut short shows no dynamics (method §3)
+            if not f or prm.keep_cut_short:  # a cut-short motion shows no dynamics (method §3)
                 sample_u[head, 0] = ACTION_DELTAS[a, 0]
                 sample_u[head, 1] = ACTION_DELTAS[a, 1]
                 sample_d[head, 0] = moved[m - 1, s, a] * ACTION_DELTAS[a, 0]  # along a's ray
@@ -531,8 +531,8 @@ def _pretrain_lane(next_state, reward, flags, shaping_before, shaping_after, prm
             for k in range(n_pending):
                 colliding[pending_s[k], pending_a[k]] += 1
             for k in range(n_pending):
-                s, a = pending_s[k], pending_a[k]
-                q[s, a] += prm.alpha * (pending_target[k] - old[k]) / colliding[s, a]
+                ks, ka = pending_s[k], pending_a[k]
+                q[ks, ka] += prm.alpha * (pending_target[k] - old[k]) / colliding[ks, ka]
             for k in range(n_pending):
                 colliding[pending_s[k], pending_a[k]] = 0
         else:
