@@ -242,7 +242,6 @@ def test_an_interrupted_write_leaves_the_old_entry_and_no_temporary_file(tmp_pat
         handle.write(b"PK half a file")
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(np, "savez", crash)  # (the store's entries are not compressed)
     monkeypatch.setattr(np, "savez_compressed", crash)
     with pytest.raises(KeyboardInterrupt):
         store.save("runtime", "k", {"q": np.zeros(3)}, {})
@@ -250,14 +249,15 @@ def test_an_interrupted_write_leaves_the_old_entry_and_no_temporary_file(tmp_pat
     assert np.array_equal(store.load("runtime", "k")["q"], ARRAYS["q"])
 
 
-def test_the_stores_entries_are_written_uncompressed_and_job_files_compressed(tmp_path):
-    """The store's Q-tables hardly compress and zlib took 1-2 s a job; small job files still do."""
+def test_the_stores_entries_and_job_files_are_written_compressed(tmp_path):
+    """(Issue 22: the store's entries were written uncompressed, 85 MB a job.)"""
     entry = Store(tmp_path).save("runtime", "k", ARRAYS, {})
     job_file = write_npz(tmp_path / "curves.npz", ARRAYS)
-    for path, kind in ((entry, zipfile.ZIP_STORED), (job_file, zipfile.ZIP_DEFLATED)):
+    for path in (entry, job_file):
         with zipfile.ZipFile(path) as archive:
-            assert {info.compress_type for info in archive.infolist()} == {kind}, path.name
-    assert set(read_npz(entry)) == set(ARRAYS)
+            kinds = {info.compress_type for info in archive.infolist()}
+            assert kinds == {zipfile.ZIP_DEFLATED}, path.name
+    assert set(read_npz(entry)) == set(ARRAYS) | {"__dtypes__"}
 
 
 LOCK_HOLDER = """
