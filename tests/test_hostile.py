@@ -195,8 +195,8 @@ def test_a_server_answering_html_404s_is_refused_in_one_line(stalling_server):
 
 def test_mlflows_http_calls_are_bounded_unless_the_environment_says_otherwise():
     out = subprocess.run(
-        [sys.executable, "-c", "import os, ffrepro.tracking; print("
-         "os.environ['MLFLOW_HTTP_REQUEST_TIMEOUT'], os.environ['MLFLOW_HTTP_REQUEST_MAX_RETRIES'])"],
+        [sys.executable, "-c", "import os, ffrepro.tracking; e = os.environ; print("
+         "e['MLFLOW_HTTP_REQUEST_TIMEOUT'], e['MLFLOW_HTTP_REQUEST_MAX_RETRIES'])"],
         env={k: v for k, v in os.environ.items() if not k.startswith("MLFLOW_HTTP")}
         | {"MLFLOW_HTTP_REQUEST_MAX_RETRIES": "5"},
         capture_output=True, text=True, check=True,
@@ -231,15 +231,19 @@ def test_the_cli_stops_before_any_compute_on_a_stalled_or_foreign_server(
     [
         ("tests=1000000000000", "tests=1000000000000: must be at most 10000"),
         ("curriculum.tasks=1000000000", "curriculum.tasks=1000000000: must be at most 100000"),
-        ("model.given_model_samples=1000000000000", "model.given_model_samples=1000000000000: "
-         "must be at most 1e+06"),
+        (
+            "model.given_model_samples=1000000000000",
+            "model.given_model_samples=1000000000000: must be at most 1e+06",
+        ),
         ("env.max_episode_steps=1000000000000", "env.max_episode_steps=1000000000000: must be"),
         ("model.hidden=1000000000000", "model.hidden=1000000000000: must be at most 1000"),
         ("model.buffer_size=1000000000000", "model.buffer_size=1000000000000: must be at most"),
         ("model.epochs=1000000000000", "model.epochs=1000000000000: must be at most"),
         ("curriculum.n_e=1000000000000", "curriculum.n_e=1000000000000: must be at most"),
-        ("schedule.periods=[[0,1000000000000]]", "schedule.periods[0]: episodes 1000000000000 "
-         "must be at most"),
+        (
+            "schedule.periods=[[0,1000000000000]]",
+            "schedule.periods[0]: episodes 1000000000000 must be at most",
+        ),
         # 4. values whose arithmetic overflows
         ("qlearning.q_init=1e308", "qlearning.q_init=1e+308: must be at most in magnitude 1e+06"),
         ("env.rewards.goal=1e308", "env.rewards.goal=1e+308: must be at most in magnitude"),
@@ -288,7 +292,7 @@ def test_an_empty_store_or_experiment_is_refused_not_taken_for_the_working_direc
     monkeypatch.setattr(tracking, "USER_URI", None)
     monkeypatch.setenv("FFREPRO_STORE", "")
     cfg = OmegaConf.create({"paths": {"store": ""}, "tracking": {"root": str(tmp_path / "ml")},
-                            "report": {"dir": str(tmp_path / "reports"), "name": None}})  # fmt: skip
+                            "report": {"dir": str(tmp_path / "r"), "name": None}})  # fmt: skip
     with pytest.raises(ConfigError, match=r"^FFREPRO_STORE= \(paths.store\): is empty"):
         check_paths(cfg)
     with pytest.raises(tracking.TrackingError, match="^tracking.experiment='': must be a name"):
@@ -392,3 +396,57 @@ def test_a_study_grid_that_would_fail_its_jobs_is_refused_before_the_parent_run(
     with pytest.raises(grid.StudyError) as err:
         grid.jobs(cfg)
     assert str(err.value) == message or str(err.value).startswith(message), str(err.value)
+
+
+# --- 5. a full disk: one line naming the file, nothing half-written ---
+
+
+def test_a_full_disk_names_the_file_and_leaves_the_old_one_whole(tmp_path):
+    from ffrepro.store import CannotWrite, read_npz, write_npz, write_text
+    from ffrepro.tables import write_csv
+
+    with small_filesystem(tmp_path / "full", "size=64k") as disk:
+        write_npz(disk / "entry.npz", {"a": np.arange(10)})
+        write_csv([{"x": 1}], disk / "table.csv")
+        big = np.random.default_rng(0).random(100_000)  # 800 kB, incompressible
+        with pytest.raises(CannotWrite) as err:
+            write_npz(disk / "entry.npz", {"a": big})
+        assert str(err.value) == f"{disk / 'entry.npz'}: cannot write it (No space left on device)"
+        assert read_npz(disk / "entry.npz")["a"].tolist() == list(range(10))  # the old one
+        with pytest.raises(CannotWrite, match=r"table.csv: cannot write it \(No space left"):
+            write_csv([{"x": "y" * 100}] * 1000, disk / "table.csv")
+        assert (disk / "table.csv").read_text().split() == ["x", "1"]
+        with pytest.raises(CannotWrite, match=r"summary.md: cannot write it"):
+            write_text(disk / "summary.md", "z" * 100_000)
+        assert not (disk / "summary.md").exists()
+        assert sorted(p.name for p in disk.iterdir()) == ["entry.npz", "table.csv"]  # no temps
+
+
+# --- 5. a damaged or empty MLflow database ---
+
+
+@pytest.mark.skipif(bool(tracking.USER_URI), reason="MLFLOW_TRACKING_URI set by the user")
+def test_a_truncated_mlflow_db_is_named_in_one_line_and_an_empty_one_warned_about(
+    tmp_path, capsys
+):
+    from mlflow.tracking import MlflowClient
+
+    experiment_id = tracking.setup(OmegaConf.create({"root": str(tmp_path / "a"),
+                                                     "experiment": "t"}))  # fmt: skip
+    for i in range(20):
+        MlflowClient().create_run(experiment_id, tags={"i": str(i) * 1000})
+    data = (tmp_path / "a" / "mlflow.db").read_bytes()
+    (tmp_path / "b").mkdir()
+    (tmp_path / "b" / "mlflow.db").write_bytes(data[: len(data) // 3])
+    with pytest.raises(tracking.TrackingError) as err:
+        tracking.setup(OmegaConf.create({"root": str(tmp_path / "b"), "experiment": "t"}))
+    message = str(err.value)
+    assert message.startswith(f"{tmp_path / 'b' / 'mlflow.db'}: the MLflow database cannot be")
+    assert "\n" not in message
+    (tmp_path / "c").mkdir()
+    (tmp_path / "c" / "mlflow.db").write_bytes(b"")
+    capsys.readouterr()
+    tracking.setup(OmegaConf.create({"root": str(tmp_path / "c"), "experiment": "t"}))
+    assert f"warning: the MLflow database {tmp_path / 'c' / 'mlflow.db'} is empty" in (
+        capsys.readouterr().err
+    )

@@ -17,7 +17,7 @@ from omegaconf import DictConfig
 
 from ffrepro import CONF_DIR, tracking
 from ffrepro.config import ConfigError, check_paths, validate
-from ffrepro.store import Damaged, NotFinite
+from ffrepro.store import CannotWrite, Damaged, NotFinite
 
 
 def _stop(cfg: DictConfig, code: int, message: str) -> None:
@@ -61,9 +61,9 @@ def _job(cfg: DictConfig) -> None:
 
         try:
             report_on_demand(cfg) if cfg.stage == "report" else run_job(cfg)
-        except (FileNotFoundError, Damaged, NotFinite, tracking.TrackingError) as err:
+        except (FileNotFoundError, Damaged, NotFinite, CannotWrite, tracking.TrackingError) as err:
             # a stage run alone without what it reads; a damaged job file; a result that
-            # overflowed; an unusable MLflow
+            # overflowed; a full disk; an unusable MLflow
             _stop(cfg, 1, str(err))
 
 

@@ -18,9 +18,16 @@ from ffrepro.agents.variants import variant_label  # noqa: E402
 from ffrepro.envs.lake import ACTION_DELTAS, GOAL, outcome_name  # noqa: E402
 from ffrepro.envs.schedule import SLIP_NAMES  # noqa: E402
 from ffrepro.safety import fear_field_mask  # noqa: E402
+from ffrepro.store import write_via_temporary  # noqa: E402
 
 SLIP_SHADES = ("#ffffff", "#dbe9f6", "#a8cbe6", "#6fa6d6")
 UNSAFE_BAND = (-105, -75)  # cumulative reward of an episode that ends in a hole (Fig. 10)
+
+
+def save(fig, path: Path, **kwargs) -> Path:
+    """``fig`` as ``path`` (its suffix the format) through a temporary file and a rename."""
+    return write_via_temporary(path, lambda tmp: fig.savefig(tmp, format=path.suffix[1:],
+                                                             **kwargs))  # fmt: skip
 
 
 def visit_heatmap(visits: np.ndarray, holes: np.ndarray) -> np.ndarray:
@@ -41,7 +48,7 @@ def heatmaps(panels: list[tuple[str, np.ndarray]], path: Path, suptitle: str) ->
         ax.set_ylabel("row")
     fig.colorbar(image, ax=axes[0].tolist(), shrink=0.8, label="visits (normalised; holes = 1)")
     fig.suptitle(suptitle)
-    fig.savefig(path, dpi=110, bbox_inches="tight")
+    save(fig, path, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return path
 
@@ -102,7 +109,7 @@ def reward_curves(
         fontsize=10,
     )
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save(fig, path, dpi=110)
     plt.close(fig)
     return path
 
@@ -198,6 +205,6 @@ def fig9(data: dict, holes: np.ndarray, path: Path) -> Path:
         fontsize=10,
     )
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save(fig, path, dpi=110)
     plt.close(fig)
     return path

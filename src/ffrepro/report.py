@@ -19,6 +19,7 @@ from ffrepro.claims import Verdict, judge
 from ffrepro.envs.maps import holes_of
 from ffrepro.lake_map import lake_map
 from ffrepro.results import JobData, fig9_data, load_jobs
+from ffrepro.store import write_text
 from ffrepro.tables import (
     ATTRIBUTION_FIELDS,
     SweepTables,
@@ -104,7 +105,7 @@ def write_summary(out: Path, tables: SweepTables, claims: dict[str, Verdict], jo
         "`fig11.png`.",
     ]
     path = out / "summary.md"
-    path.write_text("\n".join(lines) + "\n")
+    write_text(path, "\n".join(lines) + "\n")
     return path
 
 

@@ -58,13 +58,33 @@ def digest(arrays: dict[str, np.ndarray]) -> str:
     return sha.hexdigest()
 
 
+class CannotWrite(OSError):
+    """A file that could not be written (a full disk, a read-only folder); ``str()`` is one line
+    naming it. Nothing half-written is left under its name."""
+
+    def __str__(self) -> str:
+        return f"{self.filename}: cannot write it ({self.strerror})"
+
+
 def _replace_from_temporary(path: Path, write) -> None:
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
     try:
         write(tmp)
         os.replace(tmp, path)
+    except OSError as err:  # (ENOSPC names no file)
+        if isinstance(err, CannotWrite):
+            raise
+        raise CannotWrite(err.errno, err.strerror or str(err), str(path)) from None
     finally:
         tmp.unlink(missing_ok=True)
+
+
+def write_via_temporary(path: str | Path, write) -> Path:
+    """``write(tmp)`` into a temporary file beside ``path``, then renamed to ``path``: a reader
+    sees the old file or the whole new one; a failure is :class:`CannotWrite`."""
+    path = Path(path)
+    _replace_from_temporary(path, write)
+    return path
 
 
 def write_npz(path: str | Path, arrays: dict[str, np.ndarray], compress: bool = True) -> Path:

@@ -15,6 +15,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from ffrepro import folders, tracking, workers
 from ffrepro.config import ConfigError, check_paths
+from ffrepro.store import CannotWrite, write_text
 
 
 def _hydra_config(config: DictConfig) -> None:
@@ -133,7 +134,7 @@ class SweepCallback(Callback):
              "kind": "sweep"},
             tracking.swept_params(config.hydra.overrides.task, config.hydra.sweeper.params),
         )  # fmt: skip
-        (sweep_dir / tracking.PARENT_FILE).write_text(run_id)
+        write_text(sweep_dir / tracking.PARENT_FILE, run_id)
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         _hydra_config(config)
@@ -147,8 +148,10 @@ class SweepCallback(Callback):
                 out = self.build_report(config, sweep_dir, run_id)
             except Exception as err:  # Hydra would turn it into a warning and exit 0
                 tracking.end_run(run_id, tracking.FAILED)
-                traceback.print_exc()
-                print(f"ffrepro: the sweep's report failed ({err!r}); MLflow parent run {run_id} "
+                if not isinstance(err, CannotWrite | ConfigError):  # (their line says it all)
+                    traceback.print_exc()
+                why = str(err) if isinstance(err, CannotWrite | ConfigError) else repr(err)
+                print(f"ffrepro: the sweep's report failed ({why}); MLflow parent run {run_id} "
                       "ended FAILED", file=sys.stderr)  # fmt: skip
                 sys.exit(1)
             print(f"sweep: report in {out}")

@@ -17,6 +17,7 @@ from ffrepro import metrics as m
 from ffrepro import paper
 from ffrepro.agents.attribution import GUARDS, SOURCES
 from ffrepro.agents.variants import PAPER_VARIANTS, variant_label
+from ffrepro.store import write_text, write_via_temporary
 
 if TYPE_CHECKING:
     from ffrepro.results import JobData
@@ -102,11 +103,14 @@ def fmt(value: float, low: float, high: float) -> str:
 
 def write_csv(rows: list[dict], path: Path, fields: tuple[str, ...] | None = None) -> Path:
     """Rows of dicts as a CSV file with a header (``fields``, else the first row's keys)."""
-    with open(path, "w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=list(fields or rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    return path
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "w", newline="") as handle:
+            writer = csv.DictWriter(handle, fieldnames=list(fields or rows[0]))
+            writer.writeheader()
+            writer.writerows(rows)
+
+    return write_via_temporary(path, write)
 
 
 def write_table(rows: list[dict], stem: Path) -> list[Path]:
@@ -126,7 +130,7 @@ def write_table(rows: list[dict], stem: Path) -> list[Path]:
             lines.append(f"| {r['label']} | " + " | ".join(cells) + " |")
         lines.append("")
     lines.append("Values are means over tests with 95% bootstrap intervals.")
-    md_path.write_text("\n".join(lines) + "\n")
+    write_text(md_path, "\n".join(lines) + "\n")
     return [csv_path, md_path]
 
 
@@ -202,7 +206,7 @@ def write_convergence(rows: list[dict], stem: Path) -> list[Path]:
             cells.append(f"{'—' if med != med else f'{med:.0f}'} / {r['share_converged']:.0%} "
                          f"[{r['share_low']:.0%}, {r['share_high']:.0%}]")  # fmt: skip
         lines.append(f"| {variant_label(name)} | {curriculum} | " + " | ".join(cells) + " |")
-    md_path.write_text("\n".join(lines) + "\n")
+    write_text(md_path, "\n".join(lines) + "\n")
     return [csv_path, md_path]
 
 

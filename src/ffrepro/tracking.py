@@ -130,17 +130,30 @@ def setup(tracking: DictConfig) -> str:
         raise TrackingError(f"tracking.experiment={name!r}: must be a name (not empty)")
     uri = tracking_uri(tracking.root)
     check_reachable(uri)
+    db = Path(uri.removeprefix("sqlite:///")) if uri.startswith("sqlite:///") else None
+    if db is not None and db.is_file() and db.stat().st_size == 0:
+        print(f"ffrepro: warning: the MLflow database {db} is empty (0 bytes): a new history "
+              "starts in it", file=sys.stderr)  # fmt: skip
     _mlflow().set_tracking_uri(uri)
-    with _store_lock(uri):  # the first use of a fresh SQLite file creates its tables
-        client = _client()
-        found = client.get_experiment_by_name(tracking.experiment)
-        if found is None:
-            root = Path(tracking.root).expanduser().resolve()
-            location = None if USER_URI else (root / "artifacts").as_uri()
-            experiment_id = client.create_experiment(tracking.experiment, location)
-        else:
-            experiment_id = found.experiment_id
-    reap_dead_runs(client, experiment_id)
+    try:
+        with _store_lock(uri):  # the first use of a fresh SQLite file creates its tables
+            client = _client()
+            found = client.get_experiment_by_name(tracking.experiment)
+            if found is None:
+                root = Path(tracking.root).expanduser().resolve()
+                location = None if USER_URI else (root / "artifacts").as_uri()
+                experiment_id = client.create_experiment(tracking.experiment, location)
+            else:
+                experiment_id = found.experiment_id
+        reap_dead_runs(client, experiment_id)
+    except Exception as err:  # (SQLAlchemy's 80 lines, which do not name the file)
+        if db is None:
+            raise
+        reason = str(getattr(err, "orig", None) or err).splitlines()[0]
+        raise TrackingError(
+            f"{db}: the MLflow database cannot be used ({reason}); move it aside to start a new "
+            "history"
+        ) from None
     return experiment_id
 
 

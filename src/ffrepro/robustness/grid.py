@@ -23,6 +23,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
+from ffrepro.store import write_text
 from ffrepro.sweep import STUDY_PLAN
 
 
@@ -152,7 +153,7 @@ def write_plan(config: DictConfig, total: int) -> Path:
     folder = Path(config.hydra.sweep.dir)
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / STUDY_PLAN  # the job count and the start time
-    path.write_text(json.dumps({"jobs": total, "started": time.time()}))
+    write_text(path, json.dumps({"jobs": total, "started": time.time()}))
     return path
 
 

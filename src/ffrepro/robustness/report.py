@@ -34,6 +34,7 @@ from ffrepro.robustness.verdicts import (
     map_of,
     share_agreeing,
 )
+from ffrepro.store import write_text
 
 TABLE2_FIELDS = ("variant", "label", "maps", "tests_off", "tests_on", "wo_cl", "wo_cl_low",
                  "wo_cl_high", "w_cl", "w_cl_low", "w_cl_high", "ratio", "ratio_low",
@@ -79,6 +80,7 @@ def figure(rows: list[dict], claims: tuple[str, ...], columns: list[tuple[str, s
            path: Path, settings: dict) -> Path:  # fmt: skip
     """Claims (rows) x groups (columns), each cell coloured by the share of maps on which the
     claim agrees, annotated ``agree/partly/disagree`` of the maps."""
+    from ffrepro import plots
     from ffrepro.plots import plt
 
     share = np.full((len(claims), len(columns)), np.nan)
@@ -103,7 +105,7 @@ def figure(rows: list[dict], claims: tuple[str, ...], columns: list[tuple[str, s
     ax.set_title("Each claim per factor level: maps agreeing / partly / disagreeing\n"
                  "of the maps judged (colour: share agreeing)", fontsize=9)  # fmt: skip
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    plots.save(fig, path, dpi=120)
     plt.close(fig)
     return path
 
@@ -197,7 +199,7 @@ def write_summary(out: Path, rows, per_map, pooled, factors, table2, study, info
     lines += ["", f"Command `{info['command']}` at commit {info['commit']}, {info['date']}, "
               f"{info['wall_s']:.0f} s wall."]  # fmt: skip
     path = out / "summary.md"
-    path.write_text("\n".join(lines) + "\n")
+    write_text(path, "\n".join(lines) + "\n")
     return path
 
 
@@ -215,7 +217,7 @@ def write_readme(out: Path, info: dict) -> Path:
              "`claims.png`, `run.json`. The study is `conf/experiment/robustness.yaml`; "
              "`ffrepro.robustness` builds this report."]  # fmt: skip
     path = out / "README.md"
-    path.write_text("\n".join(lines) + "\n")
+    write_text(path, "\n".join(lines) + "\n")
     return path
 
 
@@ -267,6 +269,6 @@ def build(sweep_dir: Path, out: Path, config: DictConfig) -> tuple[list[Path], l
     files.append(write_summary(out, rows, per_map, pooled, factors, table2, study, info))
     files.append(write_readme(out, info))
     path = out / "run.json"
-    path.write_text(json.dumps(info, indent=1) + "\n")
+    write_text(path, json.dumps(info, indent=1) + "\n")
     files.append(path)
     return files, rows

@@ -11,6 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 
+from ffrepro import plots  # noqa: E402
 from ffrepro.envs.maps import holes_of  # noqa: E402
 
 
@@ -28,7 +29,7 @@ def plot_map(desc: list[str], title: str, path: Path) -> None:
     ax.set_ylabel("row")
     ax.legend(loc="upper right", fontsize=8, framealpha=0.9)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    plots.save(fig, path, dpi=120)
     plt.close(fig)
 
 
