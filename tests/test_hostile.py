@@ -17,7 +17,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from omegaconf import OmegaConf
 
-from ffrepro import folders, memory, tracking
+from ffrepro import config, memory, tracking
 from ffrepro.config import ConfigError, check_paths, validate
 from ffrepro.envs.maps import MapError, load_map
 from ffrepro.store import NotFinite, finite
@@ -96,11 +96,11 @@ def test_check_paths_refuses_a_report_name_outside_before_writing(tmp_path, monk
 
 @pytest.mark.parametrize("subdir", ["../x${hydra.job.num}", "/tmp/x", "a/../.."])
 def test_a_job_folder_outside_its_sweep_folder_is_refused(tmp_path, subdir):
-    why = folders.unsafe_name(subdir)
+    why = config.unsafe_name(subdir)
     assert why is not None
     with pytest.raises(ConfigError, match="^hydra.sweep.subdir="):
-        folders.inside(tmp_path, subdir, "hydra.sweep.subdir")
-    assert folders.unsafe_name("${hydra.job.num}") is None
+        config.inside(tmp_path, subdir, "hydra.sweep.subdir")
+    assert config.unsafe_name("${hydra.job.num}") is None
 
 
 # --- 2. the reaping race ---

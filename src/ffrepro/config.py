@@ -283,20 +283,42 @@ def check_paths(cfg: DictConfig, report: bool = False) -> None:
     if report:
         writable_folder(cfg.report.dir, f"report.dir={cfg.report.dir}")
         if cfg.report.get("name"):
-            from ffrepro.folders import inside
-
             inside(cfg.report.dir, cfg.report.name, "report.name")
 
 
 def name_inside(cfg: DictConfig, key: str) -> None:
-    """A config value naming a folder inside another (:func:`ffrepro.folders.unsafe_name`);
-    None (the default name) passes."""
-    from ffrepro.folders import unsafe_name
-
+    """A config value naming a folder inside another (:func:`unsafe_name`); None (the default
+    name) passes."""
     value = _get(cfg, key)
     why = None if value is None else unsafe_name(str(value))
     if why is not None:
         raise ConfigError(f"{key}={str(value)!r}: {why}")
+
+def unsafe_name(name: str) -> str | None:
+    """Why ``name`` may not name a folder inside another (a report inside ``report.dir``, a job
+    inside its sweep folder), or None: ``a/b/c`` nests; an empty part, ``..``, an absolute path and
+    control characters (NUL, newline, ...) are refused."""
+    control = next((c for c in name if ord(c) < 32 or ord(c) == 127), None)
+    if control is not None:
+        return f"contains the control character {control!r}"
+    if name.startswith("/"):
+        return "is an absolute path; give a name inside the folder (a/b nests)"
+    if not name or ".." in name.split("/"):
+        return "must be a name inside the folder, without '..' (a/b nests)"
+    return None
+
+
+def inside(root, name: str, setting: str) -> Path:
+    """``root / name``, or :class:`ConfigError` naming ``setting`` when
+    :func:`unsafe_name` refuses ``name`` or the folder resolves outside ``root`` (a link)."""
+    why = unsafe_name(str(name))
+    folder = Path(root) / str(name)
+    if why is None and not folder.resolve().is_relative_to(Path(root).resolve()):
+        why = f"leads outside {root} (through a link)"
+    if why is not None:
+        raise ConfigError(f"{setting}={str(name)!r}: {why}")
+    return folder
+
 
 
 # --- upper bounds (issue 24): counts that would hang or exhaust memory, values that overflow ---

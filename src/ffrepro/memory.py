@@ -12,6 +12,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from ffrepro.envs.schedule import FIG9_SLIPS
+
 BASE = 600 * 2**20  # the interpreter and its libraries (a smoke job peaks at 535 MB)
 EPISODE_RECORD = 74  # bytes a lane and episode (Episodes: 7 int64/float64, 2 int8, 2 widths)
 STATE_RUNTIME = 46  # bytes a lane and state at runtime (Q 4 x 8, two masks, a stamp, visits)
@@ -38,8 +40,6 @@ def job_bytes(cfg, n_states: int) -> int:
     lanes = tests * variants
     runtime = lanes * (STATE_RUNTIME * n_states + SAMPLE * cfg.model.buffer_size
                        + 2 * EPISODE_RECORD * episodes)  # fmt: skip
-    from ffrepro.stages.figures import FIG9_SLIPS  # (the drivers: imported by a job anyway)
-
     trace = 0
     if cfg.curriculum.enabled:  # (the curriculum-on job runs Fig. 9's trace, one lane)
         trace_episodes = len(FIG9_SLIPS) * cfg.report.fig9_episodes_per_period

@@ -13,8 +13,8 @@ from hydra.core.utils import JobReturn, JobStatus
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
-from ffrepro import folders, tracking, workers
-from ffrepro.config import ConfigError, check_paths
+from ffrepro import tracking, workers
+from ffrepro.config import ConfigError, check_paths, inside
 from ffrepro.store import CannotWrite, write_text
 
 
@@ -29,9 +29,9 @@ STUDY_PLAN = "study_plan.json"  # a robustness study's folder holds it (ffrepro.
 
 def report_dir(config: DictConfig, sweep_dir: Path) -> Path:
     """``report.dir/report.name`` (default: the sweep folder's last two parts), never outside
-    ``report.dir`` (:func:`ffrepro.folders.inside`)."""
+    ``report.dir`` (:func:`ffrepro.config.inside`)."""
     name = config.report.name or "_".join(sweep_dir.parts[-2:])
-    return folders.inside(config.report.dir, name, "report.name")
+    return inside(config.report.dir, name, "report.name")
 
 
 def build_and_log(config: DictConfig, sweep_dir: Path, run_id: str) -> Path:
@@ -119,7 +119,7 @@ class SweepCallback(Callback):
             experiment_id = tracking.setup(config.tracking)
             check_paths(config, report=True)
             subdir = OmegaConf.to_container(config.hydra.sweep, resolve=False)["subdir"]
-            folders.inside(config.hydra.sweep.dir, str(subdir), "hydra.sweep.subdir")
+            inside(config.hydra.sweep.dir, str(subdir), "hydra.sweep.subdir")
         except (ConfigError, tracking.TrackingError) as err:
             print(f"ffrepro: {err}", file=sys.stderr)
             sys.exit(2 if isinstance(err, ConfigError) else 1)

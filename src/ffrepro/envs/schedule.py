@@ -12,6 +12,7 @@ import numpy as np
 
 from ffrepro.envs.lake import MAX_SLIP
 
+FIG9_SLIPS = (0, 1, 0, 2, 0, 3)  # the periods of Fig. 9's trace run (docs/deviations.md)
 MOST_EPISODES = 10**7  # a period's episodes (issue 24: a bound, far above any use)
 SLIP_NAMES = ("non-slippery", "slightly slippery", "slippery", "severely slippery")
 

@@ -20,13 +20,12 @@ from ffrepro.agents.variants import variant_label
 from ffrepro.context import JobContext
 from ffrepro.drivers import runtime
 from ffrepro.drivers.pretraining import Pretrained
+from ffrepro.envs.schedule import FIG9_SLIPS
 from ffrepro.kernels.agent import TRACE_FIELDS
 from ffrepro.stages import metrics as metrics_stage
 from ffrepro.stages import pretrain as pretrain_stage
 from ffrepro.stages import runtime as runtime_stage
 from ffrepro.store import write_npz
-
-FIG9_SLIPS = (0, 1, 0, 2, 0, 3)  # the trace run's periods (docs/deviations.md)
 
 
 class Pretraining(NamedTuple):
