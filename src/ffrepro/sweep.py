@@ -13,8 +13,9 @@ from hydra.core.utils import JobReturn, JobStatus
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
-from ffrepro import folders, tracking, workers
-from ffrepro.config import ConfigError, check_paths
+from ffrepro import tracking, workers
+from ffrepro.config import ConfigError, check_paths, inside
+from ffrepro.store import CannotWrite, write_text
 
 
 def _hydra_config(config: DictConfig) -> None:
@@ -28,9 +29,9 @@ STUDY_PLAN = "study_plan.json"  # a robustness study's folder holds it (ffrepro.
 
 def report_dir(config: DictConfig, sweep_dir: Path) -> Path:
     """``report.dir/report.name`` (default: the sweep folder's last two parts), never outside
-    ``report.dir`` (:func:`ffrepro.folders.inside`)."""
+    ``report.dir`` (:func:`ffrepro.config.inside`)."""
     name = config.report.name or "_".join(sweep_dir.parts[-2:])
-    return folders.inside(config.report.dir, name, "report.name")
+    return inside(config.report.dir, name, "report.name")
 
 
 def build_and_log(config: DictConfig, sweep_dir: Path, run_id: str) -> Path:
@@ -118,7 +119,7 @@ class SweepCallback(Callback):
             experiment_id = tracking.setup(config.tracking)
             check_paths(config, report=True)
             subdir = OmegaConf.to_container(config.hydra.sweep, resolve=False)["subdir"]
-            folders.inside(config.hydra.sweep.dir, str(subdir), "hydra.sweep.subdir")
+            inside(config.hydra.sweep.dir, str(subdir), "hydra.sweep.subdir")
         except (ConfigError, tracking.TrackingError) as err:
             print(f"ffrepro: {err}", file=sys.stderr)
             sys.exit(2 if isinstance(err, ConfigError) else 1)
@@ -133,7 +134,7 @@ class SweepCallback(Callback):
              "kind": "sweep"},
             tracking.swept_params(config.hydra.overrides.task, config.hydra.sweeper.params),
         )  # fmt: skip
-        (sweep_dir / tracking.PARENT_FILE).write_text(run_id)
+        write_text(sweep_dir / tracking.PARENT_FILE, run_id)
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         _hydra_config(config)
@@ -147,8 +148,10 @@ class SweepCallback(Callback):
                 out = self.build_report(config, sweep_dir, run_id)
             except Exception as err:  # Hydra would turn it into a warning and exit 0
                 tracking.end_run(run_id, tracking.FAILED)
-                traceback.print_exc()
-                print(f"ffrepro: the sweep's report failed ({err!r}); MLflow parent run {run_id} "
+                if not isinstance(err, CannotWrite | ConfigError):  # (their line says it all)
+                    traceback.print_exc()
+                why = str(err) if isinstance(err, CannotWrite | ConfigError) else repr(err)
+                print(f"ffrepro: the sweep's report failed ({why}); MLflow parent run {run_id} "
                       "ended FAILED", file=sys.stderr)  # fmt: skip
                 sys.exit(1)
             print(f"sweep: report in {out}")
