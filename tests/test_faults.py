@@ -9,6 +9,7 @@ import os
 import signal
 import socket
 import sqlite3
+import struct
 import subprocess
 import sys
 import threading
@@ -100,8 +101,12 @@ def damage(path: Path, how: str) -> None:
     data = bytearray(path.read_bytes())
     if how == "truncate":
         data = data[: len(data) // 2]
-    else:
-        data[len(data) // 2] ^= 0x10
+    else:  # a bit in the middle of the largest array's (compressed) bytes
+        with zipfile.ZipFile(path) as archive:
+            info = max(archive.infolist(), key=lambda i: i.compress_size)
+        at = info.header_offset
+        name_len, extra_len = struct.unpack("<HH", data[at + 26 : at + 30])
+        data[at + 30 + name_len + extra_len + info.compress_size // 2] ^= 0x10
     path.write_bytes(bytes(data))
 
 
