@@ -67,9 +67,10 @@ study:
       key: curriculum.n_e
       levels: [100, 50, 200]
       curricula: ["on"]         # only the curriculum has tasks
-    num_envs:
-      key: qlearning.num_envs
-      levels: [4, 1, 16]
+    num_envs:                   # instances sharing a Q-table; beyond 4 with averaged updates: 16
+      key: qlearning.num_envs   # summed ones diverge (k alpha > 2, method §2), and a non-finite
+      levels: [4, 1, 16]        # result is not stored (with 1 instance nothing collides)
+      also: [qlearning.shared_updates=averaged]
     holes:
       key: env.generator.holes  # the hole fraction of the generated maps
       levels: [0.12, 0.08, 0.18]

@@ -51,6 +51,9 @@ def test_the_study_runs_the_replication_then_each_factor_level_once(make_cfg):
     epsilon = of("runtime_epsilon")
     assert len(epsilon) == 3 and all("curriculum=on" in j and "~agent.variants.adaptive" in j
                                      for j in epsilon)  # fmt: skip
+    # 16 instances only with averaged updates (summed ones diverge): what a level sets "also"
+    assert len(of("num_envs")) == 12 and all("qlearning.shared_updates=averaged" in j
+                                             for j in of("num_envs"))  # fmt: skip
     # a reading that changes pretraining runs every variant
     assert len(of("shield_check")) == 6 and not [o for j in of("shield_check") for o in j
                                                  if o.startswith("~agent.")]  # fmt: skip

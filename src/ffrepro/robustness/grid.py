@@ -9,7 +9,8 @@ Two parts, both curricula each:
   the first master seed. A factor names the config ``key`` its levels set (or an ``override``
   with ``{level}`` in it); it may name the ``variants`` it affects (the others would repeat
   the default's results: the report takes them from the default's job) and the ``curricula`` it
-  affects; ``rerun: false`` marks a factor the report computes from the stored results.
+  affects, and overrides its non-default levels set ``also``; ``rerun: false`` marks a factor the
+  report computes from the stored results.
 
 Each OFAT job carries its labels, ``study.factor`` and ``study.level``.
 """
@@ -40,9 +41,10 @@ class Factor:
     variants: tuple[str, ...] | None  # the variants it affects (None: all)
     curricula: tuple[str, ...] | None  # the curricula it affects (None: all)
     rerun: bool  # False: from the stored results, no job of its own
+    also: tuple[str, ...] = ()  # overrides every non-default level sets too
 
     def overrides(self, level) -> list[str]:
-        return [self.override.replace("{level}", label(level))]
+        return [self.override.replace("{level}", label(level)), *self.also]
 
 
 def label(value) -> str:
@@ -68,7 +70,7 @@ def factors(study: DictConfig) -> list[Factor]:
             name, key_, tuple(levels), spec.get("override") or f"{key_}={{level}}",
             tuple(spec.variants) if spec.get("variants") else None,
             tuple(spec.curricula) if spec.get("curricula") else None,
-            bool(spec.get("rerun", True)),
+            bool(spec.get("rerun", True)), tuple(str(o) for o in spec.get("also") or ()),
         ))  # fmt: skip
     return out
 
