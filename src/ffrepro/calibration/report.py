@@ -247,12 +247,13 @@ def figure(out: Path, outcome: dict) -> Path:
 def build(outcome_path: Path, out: Path, config: DictConfig) -> list[Path]:
     from ffrepro import tracking
 
+    commit = tracking.git_commit()  # (before this report's own files make the tree dirty)
     outcome = json.loads(Path(outcome_path).read_text())
     out.mkdir(parents=True, exist_ok=True)
     complete = [t for t in outcome["trials"] if t["state"] == "COMPLETE"]
     info = {
         "command": "python -m ffrepro " + " ".join(sys.argv[1:]),
-        "commit": tracking.git_commit(),
+        "commit": commit,
         "date": datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC"),
         "wall_s": outcome["wall_s"],
         "trials": len(complete),

@@ -251,6 +251,7 @@ def build(sweep_dir: Path, out: Path, config: DictConfig) -> tuple[list[Path], l
     from ffrepro.results import load_jobs
     from ffrepro.tables import write_csv
 
+    commit = tracking.git_commit()  # (before this report's own files make the tree dirty)
     out.mkdir(parents=True, exist_ok=True)
     study = config.study
     jobs = load_jobs(sweep_dir)
@@ -278,7 +279,7 @@ def build(sweep_dir: Path, out: Path, config: DictConfig) -> tuple[list[Path], l
     started = plan.get("started", time.time())
     info = {
         "command": "python -m ffrepro " + " ".join(sys.argv[1:]),
-        "commit": tracking.git_commit(),
+        "commit": commit,
         "date": datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC"),
         "wall_s": time.time() - started,
         "jobs": len(jobs), "jobs_planned": plan.get("jobs"),
