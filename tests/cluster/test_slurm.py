@@ -109,7 +109,8 @@ def test_a_cancelled_job_and_one_past_its_time_limit_end_their_runs(tmp_path, ml
     uri, _ = mlflow_server
     client = MlflowClient(uri)
     sweep = tmp_path / "sweep"
-    process = cluster(uri, tmp_path / "store", "experiment=smoke", "model.epochs=10000000",
+    process = cluster(uri, tmp_path / "store", "experiment=smoke", "model.epochs=100000",
+                      "tests=20",
                       "hydra.launcher.signal_delay_s=0", f"hydra.sweep.dir={sweep}",
                       f"report.dir={tmp_path}", TIMEOUT_MIN="1")  # fmt: skip
     try:

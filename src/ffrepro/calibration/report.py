@@ -79,7 +79,8 @@ def verdict_line(outcome: dict) -> list[str]:
     off = [key for key in cell_keys()
            if abs(held["best"]["log_ratios"][key]) > math.log10(OFF_BY)]  # fmt: skip
     offs = ", ".join(f"{variant_label(k.split('/')[0])} {COLUMN[k.split('/')[1]]} "
-                     f"({factor(held['best']['log_ratios'][k]):.3g}x)" for k in off) or "none"  # fmt: skip
+                     f"({factor(held['best']['log_ratios'][k]):.3g}x)"
+                     for k in off) or "none"  # fmt: skip
     fitted = outcome["best"]["distance"]
     holds = held["best"]["distance"] <= fitted + math.log10(1.5)
     return [

@@ -111,7 +111,7 @@ def scored(summaries: list[dict]) -> dict:
 
 
 def _summary(result, sweep_dir: Path) -> tuple[Path, dict]:
-    result.return_value  # (raises the job's exception when it failed)
+    _ = result.return_value  # (raises the job's exception when it failed)
     folder = Path(str(result.hydra_cfg.hydra.runtime.output_dir))
     if not folder.is_absolute():
         folder = sweep_dir / folder.name
@@ -229,8 +229,8 @@ class Search:
         per_trial = len(self.cal.fit_maps) * len(objective.CURRICULA)
         done_here = 0
         while (done := complete(study)) < self.cal.trials:
-            asked = [study.ask(distributions)
-                     for _ in range(min(self.cal.batch_trials, self.cal.trials - done))]  # fmt: skip
+            batch = min(self.cal.batch_trials, self.cal.trials - done)
+            asked = [study.ask(distributions) for _ in range(batch)]
             asked = [t for t in asked if not self.repeated(study, t)]
             jobs = [job for t in asked for job in jobs_of(
                 self.readings, t.params, self.cal.fit_maps,

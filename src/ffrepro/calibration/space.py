@@ -1,4 +1,5 @@
-"""The readings a calibration searches: ``calibration.space`` (``conf/experiment/calibration.yaml``).
+"""The readings a calibration searches: ``calibration.space``
+(``conf/experiment/calibration.yaml``).
 
 Each entry is one reading the paper leaves open, with its ``default`` (today's method, the first
 trial) and one of

@@ -44,7 +44,6 @@ from ffrepro.kernels.borrow import borrow
 from ffrepro.kernels.lake import cells_to_move
 from ffrepro.rng import integer
 
-
 #: The readings of ``model.retrain_rule`` and ``qlearning.shared_updates``, the method's first.
 RETRAIN_RULES = ("since_mismatch", "timer")
 SHARED_UPDATES = ("summed", "averaged")
