@@ -29,7 +29,7 @@ from omegaconf import OmegaConf
 from ffrepro import workers
 
 def launcher(target):
-    return OmegaConf.create({"hydra": {"launcher": {"_target_": target}}})
+    return OmegaConf.create({"hydra": {"launcher": {"_target_": target, "n_jobs": 2}}})
 
 workers.start_early(launcher("hydra._internal.core_plugins.basic_launcher.BasicLauncher"))
 started_for_basic = forkserver._forkserver._forkserver_pid is not None
