@@ -125,20 +125,17 @@ def _verdicts(folders: list[Path], metrics_cfg) -> dict[str, str]:
     return {k: v.verdict for k, v in judge(load_folders(folders), metrics_cfg).items()}
 
 
-def _duration(seconds: float) -> str:
-    minutes, seconds = divmod(int(round(seconds)), 60)
-    return f"{minutes} min {seconds:02d} s" if minutes else f"{seconds} s"
-
-
 def progress_line(done: int, total: int, best: tuple[int, float] | None, elapsed: float,
                   done_here: int) -> str:  # fmt: skip
     """``calibration: 12 of 80 trials done in 5 min 03 s, best 0.412 (trial 7), about 28 min
     40 s left`` (the time left from the trials this run finished)."""
-    line = f"calibration: {done} of {total} trials done in {_duration(elapsed)}"
+    from ffrepro.robustness.callback import duration
+
+    line = f"calibration: {done} of {total} trials done in {duration(elapsed)}"
     if best is not None:
         line += f", best {best[1]:.3f} (trial {best[0]})"
     if 0 < done_here and done < total:
-        line += f", about {_duration(elapsed / done_here * (total - done))} left"
+        line += f", about {duration(elapsed / done_here * (total - done))} left"
     return line
 
 
@@ -154,6 +151,7 @@ class Search:
         self.next_job = 0
         self.started = time.time()
         self.trial_runs: dict[int, str] = {}  # trial number -> its MLflow run
+        self.parent: tuple[str, str] | None | bool = False  # (:meth:`_parent`; False: not yet)
 
     # --- the Optuna study ---
 
@@ -283,10 +281,14 @@ class Search:
     # --- MLflow: a child run per trial, the best so far on the parent ---
 
     def _parent(self) -> tuple[str, str] | None:
-        from ffrepro import tracking
+        """``(experiment id, the sweep's parent run id)``, looked up once (None: no parent run,
+        as when the sweep callback is not ffrepro's)."""
+        if self.parent is False:
+            from ffrepro import tracking
 
-        parent = tracking.parent_run_id(self.sweep_dir)
-        return None if parent is None else (tracking.setup(self.config.tracking), parent)
+            run_id = tracking.parent_run_id(self.sweep_dir)
+            self.parent = None if run_id is None else (tracking.setup(self.config.tracking), run_id)
+        return self.parent
 
     def log_trial(self, number: int, params: dict, result: dict) -> None:
         from ffrepro import tracking

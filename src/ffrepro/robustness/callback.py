@@ -18,16 +18,17 @@ from ffrepro.robustness import grid
 from ffrepro.sweep import SweepCallback, report_dir
 
 
-def _duration(seconds: float) -> str:
+def duration(seconds: float) -> str:
+    """``3 min 05 s``, or ``42 s`` under a minute."""
     minutes, seconds = divmod(int(round(seconds)), 60)
     return f"{minutes} min {seconds:02d} s" if minutes else f"{seconds} s"
 
 
 def progress_line(done: int, total: int, elapsed: float) -> str:
     """``study: 12 of 86 jobs done in 3 min 05 s, about 19 min 01 s left``."""
-    line = f"study: {done} of {total} jobs done in {_duration(elapsed)}"
+    line = f"study: {done} of {total} jobs done in {duration(elapsed)}"
     if 0 < done < total:
-        line += f", about {_duration(elapsed / done * (total - done))} left"
+        line += f", about {duration(elapsed / done * (total - done))} left"
     return line
 
 
