@@ -23,7 +23,7 @@ CONF = Path(__file__).resolve().parents[1] / "conf"
 @pytest.fixture(scope="module")
 def mlflow_server(tmp_path_factory):
     """``(uri, artifacts folder)`` of an ``mlflow server`` on 127.0.0.1 (a free port), a team's
-    or a cluster's store (README, "MLflow for a team or a cluster"), for the module's tests."""
+    or a cluster's store (docs/cluster.md), for the module's tests."""
     folder = tmp_path_factory.mktemp("mlflow-server")
     with socket.socket() as probe:
         probe.bind(("127.0.0.1", 0))

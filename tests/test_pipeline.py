@@ -137,7 +137,7 @@ def test_smoke_sweep_records_parent_children_metrics_and_artifacts(tmp_path):
 
 def test_the_smoke_sweep_against_a_tracking_server(tmp_path, mlflow_server):
     """A team's store: ``mlflow server`` on this machine, the sweep pointed at it by
-    MLFLOW_TRACKING_URI (README, "MLflow for a team or a cluster")."""
+    MLFLOW_TRACKING_URI (docs/cluster.md)."""
     uri, artifacts = mlflow_server
     ffrepro("-m", "experiment=smoke", cwd=tmp_path, env={"MLFLOW_TRACKING_URI": uri})
     parent, _ = check_smoke_sweep(MlflowClient(tracking_uri=uri))

@@ -5,7 +5,7 @@
 #   replication: 16 generated 100 x 100 maps, master seed 0, at the defaults    32 jobs
 #   one factor at a time, on maps 1-3 with master seed 0:                      99 jobs
 # 131 jobs; the report is reports/robustness/ (ffrepro.robustness). The replication alone, on
-# other maps: study.maps=[9,10,...] study.factors=null report.name=<another name> (README).
+# other maps: study.maps=[9,10,...] study.factors=null report.name=<another name> (docs/robustness.md).
 defaults:
   - override /env: generated
   - override /agent: all

@@ -1,6 +1,6 @@
 """The cluster path on a real one-node SLURM cluster (``tests/cluster/start-slurm.sh``, which
 ``.ci/run`` calls): ``pipelines/cluster.sh`` exactly, its jobs logging to an ``mlflow server``,
-the store on a folder every "node" sees (README, "MLflow for a team or a cluster")."""
+the store on a folder every "node" sees (docs/cluster.md)."""
 
 import os
 import signal
