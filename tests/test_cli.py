@@ -110,6 +110,7 @@ def test_the_installed_ffrepro_command_finds_the_configs(tmp_path):
     assert "tests: 50" in out.stdout
 
 
+@pytest.mark.slow
 def test_map_stage_draws_a_generated_map(tmp_path):
     out = run_cli("stage=map", "env=generated", "env.generator.size=14", "env.generator.seed=5",
                   f"paths.store={tmp_path}/store", f"hydra.run.dir={tmp_path}/run", cwd=tmp_path)

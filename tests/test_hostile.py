@@ -106,6 +106,7 @@ def test_a_job_folder_outside_its_sweep_folder_is_refused(tmp_path, subdir):
 # --- 2. the reaping race ---
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(bool(tracking.USER_URI), reason="MLFLOW_TRACKING_URI set by the user")
 def test_a_run_that_finishes_while_its_process_is_checked_is_not_reaped(tmp_path, monkeypatch):
     """The race of issue 24 forced: between the search for RUNNING runs and the write, the run's
@@ -336,6 +337,7 @@ def test_a_result_with_inf_or_nan_is_refused_before_it_is_stored(tmp_path):
 # --- 7. store entries linked with a user's sqlite:/// URI too ---
 
 
+@pytest.mark.slow
 def test_store_entries_are_linked_with_a_users_sqlite_uri(tmp_path, monkeypatch):
     """MLFLOW_TRACKING_URI=sqlite:///...: the experiment's artifact location is a bare path
     (./mlruns), not a file: URI; a store entry is linked there too, not copied."""
@@ -425,6 +427,7 @@ def test_a_full_disk_names_the_file_and_leaves_the_old_one_whole(tmp_path):
 # --- 5. a damaged or empty MLflow database ---
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(bool(tracking.USER_URI), reason="MLFLOW_TRACKING_URI set by the user")
 def test_a_truncated_mlflow_db_is_named_in_one_line_and_an_empty_one_warned_about(
     tmp_path, capsys

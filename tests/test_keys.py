@@ -74,6 +74,7 @@ def study_factors(make_cfg):
     return factors(make_cfg(*STUDY).study)
 
 
+@pytest.mark.slow
 def test_every_factor_of_the_study_changes_the_key(job_of, make_cfg):
     """Each level but the default gives other runtime results; a runtime-side factor the same
     pretraining; one that reruns nothing (convergence_window) the same keys."""

@@ -1,4 +1,5 @@
-"""End to end: the smoke sweep in MLflow, the pretraining cache, stages alone, launchers."""
+"""End to end: the smoke sweep in MLflow, the pretraining cache, stages alone, launchers; and which
+steps a job runs for the stages it is given."""
 
 import csv
 import hashlib
@@ -12,9 +13,10 @@ from pathlib import Path
 import pytest
 from mlflow.tracking import MlflowClient
 
+from ffrepro import pipeline
 from ffrepro.agents.attribution import COUNT_NAMES
+from ffrepro.context import JobContext
 
-pytestmark = pytest.mark.slow
 TINY = ["experiment=smoke", "curriculum=on", "agent=shielded", "tests=1"]
 
 
@@ -124,6 +126,7 @@ def check_smoke_sweep(client: MlflowClient) -> tuple:
     return parent, children
 
 
+@pytest.mark.slow
 def test_smoke_sweep_records_parent_children_metrics_and_artifacts(tmp_path):
     out = ffrepro("-m", "experiment=smoke", cwd=tmp_path)
     assert "MLflow parent run" in out.stdout
@@ -135,6 +138,7 @@ def test_smoke_sweep_records_parent_children_metrics_and_artifacts(tmp_path):
     assert not (tmp_path / "mlruns").exists()
 
 
+@pytest.mark.slow
 def test_the_smoke_sweep_against_a_tracking_server(tmp_path, mlflow_server):
     """A team's store: ``mlflow server`` on this machine, the sweep pointed at it by
     MLFLOW_TRACKING_URI (README, "MLflow for a team or a cluster")."""
@@ -145,6 +149,7 @@ def test_the_smoke_sweep_against_a_tracking_server(tmp_path, mlflow_server):
     assert any(artifacts.rglob("summary.md"))  # served by the server
 
 
+@pytest.mark.slow
 def test_pretraining_is_cached_across_jobs_and_later_stages_read_the_store(tmp_path):
     ffrepro(*TINY, cwd=tmp_path)
     ffrepro(*TINY[:-2], "agent=q", "tests=1", cwd=tmp_path)
@@ -163,6 +168,7 @@ def test_pretraining_is_cached_across_jobs_and_later_stages_read_the_store(tmp_p
     )
 
 
+@pytest.mark.slow
 def test_a_stage_without_its_inputs_fails_cleanly_and_its_run_is_failed(tmp_path):
     out = ffrepro(*TINY, "stage=metrics", cwd=tmp_path, check=False)
     assert out.returncode == 1
@@ -176,6 +182,7 @@ def test_a_stage_without_its_inputs_fails_cleanly_and_its_run_is_failed(tmp_path
     assert not list((tmp_path / ".ffrepro").rglob("*.npz"))
 
 
+@pytest.mark.slow
 def test_a_job_that_stops_fails_its_sweep_and_latest_skips_that_sweep(tmp_path):
     for bad in ("stage=metrics", "env.max_episode_steps=0"):  # missing inputs; invalid config
         out = ffrepro("-m", *TINY, bad, cwd=tmp_path, check=False)
@@ -187,6 +194,7 @@ def test_a_job_that_stops_fails_its_sweep_and_latest_skips_that_sweep(tmp_path):
     assert out.returncode == 1 and "no finished sweep" in out.stderr
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("launcher", ["parallel", "joblib", "submitit_local"])
 def test_launchers_give_the_numbers_of_the_basic_launcher(tmp_path, launcher):
     sweep = [*TINY, "seed=0,1"]
@@ -225,6 +233,7 @@ REPORT_FILES = (
 )
 
 
+@pytest.mark.slow
 def test_the_sweep_report_has_every_file_with_finite_numbers_and_rebuilds_on_demand(tmp_path):
     ffrepro("-m", "experiment=smoke", "report.name=smoke", cwd=tmp_path)
     out = tmp_path / "reports" / "smoke"
@@ -265,6 +274,7 @@ def test_the_sweep_report_has_every_file_with_finite_numbers_and_rebuilds_on_dem
     assert sorted(table["variant"]) == ["adaptive", "fear_field", "q", "shielded"]
 
 
+@pytest.mark.slow
 def test_a_sweep_of_switches_on_a_generated_map_attributes_every_unsafe_state(tmp_path):
     """The switches from the command line in a sweep (issue 10), on a generated 12 x 12 lake:
     each job logs the map and its hash, counts its unsafe states by source and guard, and the
@@ -311,6 +321,7 @@ def test_a_sweep_of_switches_on_a_generated_map_attributes_every_unsafe_state(tm
     assert "## Where the unsafe states come from" in (out / "summary.md").read_text()
 
 
+@pytest.mark.slow
 def test_stage_report_refuses_a_robustness_study(make_cfg, tmp_path):
     """A study's folder pools many maps: a single sweep's report of it would mix them."""
     from ffrepro.sweep import STUDY_PLAN, report_on_demand
@@ -326,6 +337,7 @@ def test_stage_report_refuses_a_robustness_study(make_cfg, tmp_path):
     assert not (tmp_path / "reports").exists()
 
 
+@pytest.mark.slow
 def test_a_free_core_imports_the_report_in_the_background(tmp_path):
     """When a worker has no job left, the parallel launcher has the main process import the
     report's modules on that core (a fresh interpreter: none of them imported before)."""
@@ -336,3 +348,26 @@ def test_a_free_core_imports_the_report_in_the_background(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
                          text=True, timeout=120, check=True)  # fmt: skip
     assert out.stdout.split() == ["True", "True"]
+
+
+def steps_of(job: JobContext, *stages: str) -> tuple[tuple[str, ...], list[str]]:
+    stages, steps = pipeline.plan(job, stages, pipeline.Carried())
+    return stages, [step.__name__.removesuffix("_step") for step in steps]
+
+
+def test_a_stage_runs_the_steps_it_needs_and_reads_the_rest_from_the_store(make_cfg, tmp_path):
+    """``runtime`` needs the pretraining (from the cache if there), ``pretrain`` nothing after it;
+    ``metrics`` alone reads the stored runtime results: missing, it stops before any compute;
+    set aside as damaged, the runtime joins the plan to compute them again."""
+    job = JobContext(make_cfg(f"paths.store={tmp_path}"), tmp_path)
+    assert steps_of(job, *pipeline.PIPELINE) == (
+        pipeline.PIPELINE, ["setup", "pretrain", "runtime", "metrics", "figures"])  # fmt: skip
+    assert steps_of(job, "pretrain") == (("pretrain",), ["setup", "pretrain"])
+    assert steps_of(job, "runtime") == (("runtime",), ["setup", "pretrain", "runtime"])
+    with pytest.raises(FileNotFoundError, match=r"run stage=runtime \(or all\) first"):
+        steps_of(job, "metrics")
+    entry = job.store.path("runtime", job.runtime_key())
+    entry.parent.mkdir(parents=True)
+    entry.with_name(entry.name + ".corrupt").write_bytes(b"damaged")
+    assert steps_of(job, "metrics") == (("runtime", "metrics"),
+                                        ["setup", "pretrain", "runtime", "metrics"])  # fmt: skip

@@ -19,6 +19,7 @@ from ffrepro import tracking
 from ffrepro.stages.metrics import binned
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(bool(tracking.USER_URI), reason="MLFLOW_TRACKING_URI set by the user")
 def test_each_setup_uses_its_own_root_and_keeps_artifacts_beside_the_database(tmp_path):
     for name in ("a", "b"):  # set_tracking_uri exports MLFLOW_TRACKING_URI after the first one
@@ -136,6 +137,7 @@ def test_a_series_is_binned_within_each_period():
     assert steps == [0, 2] and means[0] == 1.0 and math.isnan(means[1])  # NaNs left out
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(bool(tracking.USER_URI), reason="MLFLOW_TRACKING_URI set by the user")
 def test_log_sends_everything_in_batches_mlflow_accepts(tmp_path, monkeypatch):
     """A tracking server takes at most 1000 values a batch, 100 of them params (the SQLite
@@ -170,6 +172,7 @@ def test_log_sends_everything_in_batches_mlflow_accepts(tmp_path, monkeypatch):
     assert [a.path for a in client.list_artifacts(run_id, "files")] == ["files/a.txt"]
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(bool(tracking.USER_URI), reason="MLFLOW_TRACKING_URI set by the user")
 def test_store_entries_are_linked_into_a_local_artifact_store_and_other_files_copied(tmp_path):
     """A result-store entry is the same file in the run's artifacts (one inode, two names: no
@@ -190,6 +193,7 @@ def test_store_entries_are_linked_into_a_local_artifact_store_and_other_files_co
     assert (folder / "table.csv").read_text() == "a,b"
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(bool(tracking.USER_URI), reason="MLFLOW_TRACKING_URI set by the user")
 def test_the_runs_of_a_job_slurm_ended_are_named_and_one_left_running_is_killed(
     tmp_path, monkeypatch

@@ -26,6 +26,19 @@ def _run(args, tmp_path, **extra) -> subprocess.CompletedProcess:
     return out
 
 
+def test_the_warmups_job_is_a_valid_config_of_a_few_episodes(make_cfg):
+    """The small job whose steps compile the loops passes the config checks a job's config does,
+    and pretrains 2 x 10 + 10 episodes (the curriculum on, as the paper's)."""
+    from ffrepro.config import validate
+    from ffrepro.drivers.pretraining import PretrainSettings
+    from ffrepro.warmup import SMALL
+
+    cfg = make_cfg(*SMALL)
+    validate(cfg)
+    settings = PretrainSettings.from_config(cfg.curriculum, cfg.model, cfg.qlearning)
+    assert settings.curriculum and settings.episodes == 30 and cfg.env.map == "lake12"
+
+
 @pytest.mark.slow
 def test_after_the_warmup_a_job_compiles_nothing(tmp_path):
     """On an empty Numba cache the warm-up compiles both halves; a job of both curricula (the

@@ -57,3 +57,31 @@ def test_a_forked_worker_starts_with_a_jobs_imports_and_the_stop_signals_held(tm
     assert method == "forkserver"
     assert loaded == ["ffrepro.pipeline", "mlflow", "matplotlib"]
     assert {int(signal.SIGINT), int(signal.SIGTERM)} <= set(held)
+
+
+@pytest.mark.parametrize("n_jobs, ok", [(2, True), (-1, True), (0, False), (-2, False),
+                                        ("two", False), (True, False), (1.0, False)])  # fmt: skip
+def test_a_number_of_workers_is_a_whole_number_of_at_least_one_or_minus_one(n_jobs, ok):
+    from ffrepro.workers import bad_n_jobs
+
+    why = bad_n_jobs(n_jobs)
+    assert (why is None) == ok
+    assert ok or why == (f"hydra.launcher.n_jobs={n_jobs!r}: must be an integer >= 1 (or -1: one "
+                         "per core)")  # fmt: skip
+
+
+HELD = """
+import signal, sys
+import ffrepro.worker_imports
+held = signal.pthread_sigmask(signal.SIG_BLOCK, [])
+print(int(signal.SIGINT) in map(int, held), int(signal.SIGTERM) in map(int, held),
+      all(m in sys.modules for m in ("ffrepro.pipeline", "ffrepro.plots", "mlflow")))
+"""
+
+
+def test_the_fork_servers_imports_hold_the_stop_signals_and_load_what_a_job_imports():
+    env = os.environ | {"MLFLOW_DISABLE_TELEMETRY": "true"}
+    out = subprocess.run([sys.executable, "-c", HELD], env=env, capture_output=True, text=True,
+                         timeout=120)  # fmt: skip
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert out.stdout.split() == ["True", "True", "True"]

@@ -40,6 +40,23 @@ def test_a_stopped_trial_fails_and_its_reading_runs_again_once():
     assert complete(study) == 2 and study.best_value == 0.25
 
 
+def test_a_search_that_cannot_start_stops_in_one_line_before_its_parent_run(
+    make_cfg, capsys, monkeypatch
+):
+    from ffrepro.calibration.callback import CalibrationCallback
+    from ffrepro.sweep import SweepCallback
+
+    def opened(*args, **kwargs):
+        raise AssertionError("the sweep's start (its parent run) was reached")
+
+    monkeypatch.setattr(SweepCallback, "on_multirun_start", opened)
+    cfg = make_cfg("experiment=calibration", "calibration.trials=0")
+    with pytest.raises(SystemExit) as stopped:
+        CalibrationCallback().on_multirun_start(cfg)
+    assert stopped.value.code == 2
+    assert capsys.readouterr().err == "ffrepro: calibration.trials=0: must be an integer >= 1\n"
+
+
 def _sigint_default():
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 

@@ -22,11 +22,11 @@ def _slurm_up() -> bool:
         return False
 
 
-pytestmark = [
-    pytest.mark.slow,
-    pytest.mark.skipif(not _slurm_up(), reason="no SLURM reachable (sinfo fails): "
-                       "bash tests/cluster/start-slurm.sh starts one (root, apt-get)"),
-]  # fmt: skip
+pytestmark = pytest.mark.skipif(
+    not _slurm_up(),
+    reason="no SLURM reachable (sinfo fails): bash tests/cluster/start-slurm.sh starts one (root, "
+    "apt-get)",
+)
 
 # the test cluster's partition; one CPU a job, so that the node's two run two jobs at once
 SITE = {"PARTITION": "debug", "CPUS": "1", "MEM_GB": "2", "TIMEOUT_MIN": "10"}
@@ -75,6 +75,7 @@ def sweep_runs(client: MlflowClient, sweep: Path):
     return client.get_run(parent), children
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("experiment", ["smoke", "robustness_smoke"])
 def test_a_sweep_on_slurm_reaches_the_server_and_gives_the_local_tables(
     tmp_path, mlflow_server, experiment
@@ -101,6 +102,7 @@ def test_a_sweep_on_slurm_reaches_the_server_and_gives_the_local_tables(
                                          ).read_bytes(), name  # fmt: skip
 
 
+@pytest.mark.slow
 def test_a_cancelled_job_and_one_past_its_time_limit_end_their_runs(tmp_path, mlflow_server):
     """Two jobs that would run for hours (``model.epochs``) under a one-minute limit, without
     submitit's warning signal before it (``signal_delay_s=0``: SLURM's SIGTERM at the limit):
