@@ -5,7 +5,8 @@
 over the actions the shield would allow in ``s'`` (shield-aware bootstrap). Proposals are
 epsilon-greedy; ties among maximal values are broken at random with the lane's own RNG. The
 ``num_envs`` instances of a test share one table; their updates of one step are summed
-(collisions accumulate).
+(collisions accumulate) or, with ``qlearning.shared_updates=averaged``, averaged per ``(s, a)``
+(the loops apply them: :mod:`ffrepro.kernels.agent`).
 """
 
 from __future__ import annotations

@@ -16,10 +16,11 @@ onto frozen        motion goes on; every cell passed counts, so holes cannot be 
 
 Every step costs -0.01; the rewards of one step are summed (Table 3).
 
-:func:`slide` is the readable rule. :func:`transition_tables` tabulates it for every
-``(cells to move, state, action)`` so the compiled per-lane loops (:mod:`ffrepro.kernels`) only
-look values up; the Gymnasium env (:mod:`ffrepro.envs.gym_env`) calls :func:`slide` directly, and
-a test checks that both faces agree.
+:func:`slide` is the readable rule. :func:`transition_tables` tabulates the same rule for every
+``(cells to move, state, action)``, every state at once (vectorised, :func:`motion`), so the
+compiled per-lane loops (:mod:`ffrepro.kernels`) only look values up; the Gymnasium env
+(:mod:`ffrepro.envs.gym_env`) calls :func:`slide` directly. Tests check that the tables are
+:func:`slide` everywhere and that both faces agree.
 """
 
 from __future__ import annotations

@@ -2,8 +2,9 @@
 
 A *lane* is one Q-table with its robots: in pretraining one test with ``num_envs`` instances, in
 runtime one ``(test, variant)`` robot. Lanes never interact and each has its own RNG, so results do
-not depend on how lanes are grouped. Every agent rule called here lives in :mod:`ffrepro.agents`;
-the lake's step and slip draw are in :mod:`ffrepro.kernels.lake`.
+not depend on how lanes are grouped. Every agent rule called here lives in :mod:`ffrepro.agents`
+(those written in line, the model check and the retraining trigger among them, are listed in
+:mod:`ffrepro.kernels`); the lake's step and slip draw are in :mod:`ffrepro.kernels.lake`.
 
 The runtime loop pauses a lane when its model is due for retraining (method §3) and returns;
 :mod:`ffrepro.drivers.runtime` trains all paused lanes together (and, with
