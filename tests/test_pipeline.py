@@ -371,3 +371,18 @@ def test_a_stage_runs_the_steps_it_needs_and_reads_the_rest_from_the_store(make_
     entry.with_name(entry.name + ".corrupt").write_bytes(b"damaged")
     assert steps_of(job, "metrics") == (("runtime", "metrics"),
                                         ["setup", "pretrain", "runtime", "metrics"])  # fmt: skip
+
+
+def test_the_jobs_screen_gives_its_intervals_at_the_configs_confidence(tmp_path, capsys):
+    variant = {"unsafe_pct_steps": 0.0015, "unsafe_pct_steps_low": 0.001,
+               "unsafe_pct_steps_high": 0.002, "unsafe_pct_eq14": 0.0045, "goal_rate": 0.9,
+               "retrainings_mean": 2.0}  # fmt: skip
+    summary = {"curriculum": "on", "seed": 0, "tests": 2, "stages": ["metrics"], "run_id": "r",
+               "wall_seconds": 1.0, "variants": {"shielded": variant}}  # fmt: skip
+    pipeline.print_summary(summary, tmp_path, 0.9)
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[1].split() == ["variant", "unsafe", "%", "per", "step", "[90%", "CI]", "Eq.",
+                                "14", "%", "goal", "rate", "retrain"]  # fmt: skip
+    assert lines[2].split() == ["shielded", "0.0015", "[0.0010,", "0.0020]", "0.0045", "0.90",
+                                "2.0"]  # fmt: skip
+    assert (tmp_path / "summary.txt").read_text().splitlines() == lines

@@ -200,9 +200,9 @@ def _validate(cfg: DictConfig) -> None:
 
 # --- keys nobody reads, and the folders the run writes to ---
 
-#: Where a new key is allowed: a variant of one's own (its switches are checked above).
-OPEN_KEYS = ("agent.variants.", "study.factors.", "calibration.space.")  # (new variants,
-# new factors of a study, new readings of a calibration)
+#: Where new keys are allowed: variants of one's own (their switches are checked above), a
+#: study's factors and a calibration's readings of one's own (checked by those packages).
+OPEN_KEYS = ("agent.variants.", "study.factors.", "calibration.space.")
 
 
 def _package(path: Path, text: str) -> str:
@@ -238,8 +238,8 @@ def declared_keys() -> frozenset[str]:
 
 def unknown_keys(cfg: DictConfig) -> None:
     """Refuse a key under a known section that no file in conf/ declares (``+qlearning.alpah``):
-    nothing would read it. New top-level keys (labels of one's own) and new variants stay
-    allowed."""
+    nothing would read it. New top-level keys (labels of one's own) and new keys under
+    :data:`OPEN_KEYS` stay allowed."""
     declared = declared_keys()
     sections = {k.split(".", 1)[0] for k in declared if "." in k}
 
@@ -312,6 +312,7 @@ def name_inside(cfg: DictConfig, key: str) -> None:
     if why is not None:
         raise ConfigError(f"{key}={str(value)!r}: {why}")
 
+
 def unsafe_name(name: str) -> str | None:
     """Why ``name`` may not name a folder inside another (a report inside ``report.dir``, a job
     inside its sweep folder), or None: ``a/b/c`` nests; an empty part, ``..``, an absolute path and
@@ -336,7 +337,6 @@ def inside(root, name: str, setting: str) -> Path:
     if why is not None:
         raise ConfigError(f"{setting}={str(name)!r}: {why}")
     return folder
-
 
 
 # --- upper bounds (issue 24): counts that would hang or exhaust memory, values that overflow ---

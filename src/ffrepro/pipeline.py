@@ -182,11 +182,12 @@ def run_job(cfg: DictConfig) -> dict:
             run_id,
             Logged(metrics={"job/wall_seconds": summary["wall_seconds"]}, artifacts=[(path, None)]),
         )
-    print_summary(summary, out_dir)
+    print_summary(summary, out_dir, cfg.metrics.confidence)
     return summary
 
 
-def print_summary(summary: dict, out_dir: Path) -> None:
+def print_summary(summary: dict, out_dir: Path, confidence: float) -> None:
+    """The job's one screen (also ``summary.txt``), its intervals at ``metrics.confidence``."""
     lines = [
         f"ffrepro job: curriculum {summary['curriculum']}, seed {summary['seed']}, "
         f"{summary['tests']} tests, stages {'/'.join(summary['stages'])}"
@@ -200,10 +201,8 @@ def print_summary(summary: dict, out_dir: Path) -> None:
     if summary.get("runtime", {}).get("cached"):
         lines.append("  runtime: from the store (computed by an earlier job with this config)")
     if "variants" in summary:
-        lines.append(
-            f"  {'variant':<12} {'unsafe % per step [95% CI]':<32} {'Eq. 14 %':<10} "
-            f"{'goal rate':<9} retrain"
-        )
+        interval = f"unsafe % per step [{confidence:.0%} CI]"
+        lines.append(f"  {'variant':<12} {interval:<32} {'Eq. 14 %':<10} {'goal rate':<9} retrain")
         for name, s in summary["variants"].items():
             ci = (
                 f"{s['unsafe_pct_steps']:.4f} [{s['unsafe_pct_steps_low']:.4f}, "

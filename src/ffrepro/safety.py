@@ -7,7 +7,9 @@
 >>> shield_ok.tolist(), ff_ok.tolist()
 ([True, True, True, True], [True, True, False, True])
 
-Both functions call the same compiled rules, on the same per-map tables, as the simulation loops.
+:func:`check_actions` calls the simulation loops' own compiled rule
+(:func:`ffrepro.agents.shield.action_masks`) on the same per-map tables; :func:`fear_field_mask`
+makes ``S_FF`` with the same box look-up (:func:`ffrepro.envs.geometry.box_has_hole`).
 """
 
 from __future__ import annotations
