@@ -150,9 +150,9 @@ def test_the_fast_imports_of_a_test_file_are_found():
 def test_the_fast_tests_import_every_module_and_no_file_is_slow_as_a_whole():
     """Every module of ffrepro (found on disk: a new or moved one counts at once) is imported, or
     run with ``python -m``, by a test that ``pytest -m "not slow"`` runs."""
-    files = sorted(TESTS.rglob("*.py"))
-    reached = set().union(*(fast_imports(p.read_text(), modules(SRC)) for p in files))
-    assert sorted(modules(SRC) - reached) == []
+    files, known = sorted(TESTS.rglob("*.py")), modules(SRC)
+    reached = set().union(*(fast_imports(p.read_text(), known) for p in files))
+    assert sorted(known - reached) == []
     slow_files = {str(p.relative_to(TESTS)): marks for p in files
                   if "slow" in " ".join(marks := module_marks(p.read_text()))}  # fmt: skip
     assert slow_files == {}
