@@ -27,7 +27,8 @@ def in_sweep():
     HydraConfig.instance().cfg = before
 
 
-def test_outside_a_sweep_the_bars_take_the_first_line_and_no_label():
+def test_outside_a_sweep_the_bars_take_the_first_line_and_no_label(in_sweep):
+    HydraConfig.instance().cfg = None  # (no Hydra job: a test or a script; restored after)
     assert progress._job_line() == (0, "")
 
 
