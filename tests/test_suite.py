@@ -112,6 +112,49 @@ def fast_imports(source: str, known: set[str]) -> set[str]:
     return found
 
 
+def with_faces(reached: set[str], src: Path) -> set[str]:
+    """``reached`` and the modules that the ``__init__`` of a reached subpackage imports (its
+    face: ``from ffrepro import tracking`` runs ``tracking/__init__.py``'s imports too)."""
+    reached, root = set(reached), src.name
+    todo = sorted(reached)
+    while todo:
+        init = src.parent.joinpath(*todo.pop().split("."), "__init__.py")
+        if init.parent == src or not init.exists():
+            continue
+        package = ".".join(init.parent.relative_to(src.parent).parts)
+        for node in ast.walk(ast.parse(init.read_text())):
+            names = []
+            if isinstance(node, ast.ImportFrom):
+                base = str(node.module)
+                if node.level:  # relative: the package's, or level - 1 packages up
+                    parts = package.split(".")[: package.count(".") + 2 - node.level]
+                    base = ".".join([*parts, node.module] if node.module else parts)
+                names = [base] + [f"{base}.{alias.name}" for alias in node.names]
+            elif isinstance(node, ast.Import):
+                names = [alias.name for alias in node.names]
+            for name in names:
+                path = src.parent.joinpath(*name.split("."))
+                module = path.with_suffix(".py").exists() or path.is_dir()
+                if module and name.startswith(f"{root}.") and name not in reached:
+                    reached.add(name)
+                    todo.append(name)
+    return reached
+
+
+def test_a_subpackages_face_counts_what_its_init_imports(tmp_path):
+    package = tmp_path / "ffrepro" / "sub"
+    package.mkdir(parents=True)
+    (tmp_path / "ffrepro" / "__init__.py").write_text("from ffrepro import top\n")
+    (package / "__init__.py").write_text("from .a import f\nfrom ffrepro.sub import b\n"
+                                         "from . import d\n")  # fmt: skip
+    for name in ("a", "b", "c", "d"):
+        (package / f"{name}.py").write_text("f = 1\n")
+    (tmp_path / "ffrepro" / "top.py").write_text("x = 1\n")
+    found = with_faces({"ffrepro", "ffrepro.sub"}, tmp_path / "ffrepro")
+    faces = {"ffrepro.sub.a", "ffrepro.sub.b", "ffrepro.sub.d"}  # not the root's ffrepro.top
+    assert found == {"ffrepro", "ffrepro.sub"} | faces
+
+
 def module_marks(source: str) -> list[str]:
     """The marks a test file sets on all its tests (``pytestmark = ...``)."""
     return [ast.unparse(n.value) for n in ast.parse(source).body
@@ -152,7 +195,7 @@ def test_the_fast_tests_import_every_module_and_no_file_is_slow_as_a_whole():
     run with ``python -m``, by a test that ``pytest -m "not slow"`` runs."""
     files, known = sorted(TESTS.rglob("*.py")), modules(SRC)
     reached = set().union(*(fast_imports(p.read_text(), known) for p in files))
-    assert sorted(known - reached) == []
+    assert sorted(known - with_faces(reached, SRC)) == []
     slow_files = {str(p.relative_to(TESTS)): marks for p in files
                   if "slow" in " ".join(marks := module_marks(p.read_text()))}  # fmt: skip
     assert slow_files == {}
