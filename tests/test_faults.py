@@ -22,7 +22,8 @@ import numpy as np
 import pytest
 from omegaconf import OmegaConf
 
-from ffrepro import folders, tracking
+from ffrepro import folders
+from ffrepro.tracking import runs as tracking
 from ffrepro.config import ConfigError, check_paths, declared_keys, validate
 from ffrepro.envs.maps import MapError, load_map, save_map, to_desc
 from ffrepro.store import CHECKSUM, Damaged, Store, read_npz, write_npz
@@ -127,9 +128,9 @@ def test_concurrent_first_uses_of_a_fresh_sqlite_store_do_not_crash(tmp_path):
     first use: unlocked, some crash with ``duplicate column name: step``)."""
     script = (
         "import sys, time; from pathlib import Path; from omegaconf import OmegaConf;"
-        "from ffrepro import tracking; d = Path(sys.argv[1]); (d / sys.argv[2]).touch()\n"
+        "from ffrepro.tracking import runs; d = Path(sys.argv[1]); (d / sys.argv[2]).touch()\n"
         "while not (d / 'go').exists(): time.sleep(0.01)\n"
-        "print(tracking.setup(OmegaConf.create({'root': str(d / 'mlflow'),"
+        "print(runs.setup(OmegaConf.create({'root': str(d / 'mlflow'),"
         " 'experiment': 'ffrepro'})))"
     )
     procs = [

@@ -17,7 +17,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from omegaconf import OmegaConf
 
-from ffrepro import config, memory, tracking
+from ffrepro import config, memory
+from ffrepro.tracking import reaping, records, runs
 from ffrepro.config import ConfigError, check_paths, validate
 from ffrepro.envs.maps import MapError, load_map
 from ffrepro.store import NotFinite, finite
@@ -82,9 +83,7 @@ def test_no_report_name_lands_outside_report_dir(tmp_path_factory, name):
 
 
 def test_check_paths_refuses_a_report_name_outside_before_writing(tmp_path, monkeypatch):
-    from ffrepro import tracking
-
-    monkeypatch.setattr(tracking, "USER_URI", None)
+    monkeypatch.setattr(runs, "USER_URI", None)
     cfg = OmegaConf.create({
         "paths": {"store": str(tmp_path / "store")}, "tracking": {"root": str(tmp_path / "ml")},
         "report": {"dir": str(tmp_path / "reports"), "name": "../escape"},
@@ -106,27 +105,27 @@ def test_a_job_folder_outside_its_sweep_folder_is_refused(tmp_path, subdir):
 # --- 2. the reaping race ---
 
 
-@pytest.mark.skipif(bool(tracking.USER_URI), reason="MLFLOW_TRACKING_URI set by the user")
+@pytest.mark.skipif(bool(runs.USER_URI), reason="MLFLOW_TRACKING_URI set by the user")
 def test_a_run_that_finishes_while_its_process_is_checked_is_not_reaped(tmp_path, monkeypatch):
     """The race of issue 24 forced: between the search for RUNNING runs and the write, the run's
     own process ends it FINISHED and exits. Only a run still RUNNING at the write is reaped."""
     from mlflow.tracking import MlflowClient
 
-    experiment_id = tracking.setup(OmegaConf.create({"root": str(tmp_path), "experiment": "r"}))
+    experiment_id = runs.setup(OmegaConf.create({"root": str(tmp_path), "experiment": "r"}))
     client = MlflowClient()
-    dead = {"host": tracking.socket.gethostname(), "pid": "999999999", "process": ""}
+    dead = {"host": reaping.socket.gethostname(), "pid": "999999999", "process": ""}
     finished = client.create_run(experiment_id, tags=dead).info.run_id
     left = client.create_run(experiment_id, tags=dead).info.run_id
 
     def gone(pid, key):  # the hook between list and write: one run ends, then its process
         if client.get_run(finished).info.status == "RUNNING":
-            client.set_terminated(finished, tracking.FINISHED)
+            client.set_terminated(finished, runs.FINISHED)
         return True
 
-    monkeypatch.setattr(tracking, "_gone", gone)
-    assert tracking.reap_dead_runs(client, experiment_id) == [left]
-    assert client.get_run(finished).info.status == tracking.FINISHED
-    assert client.get_run(left).info.status == tracking.KILLED
+    monkeypatch.setattr(reaping, "_gone", gone)
+    assert reaping.reap_dead_runs(client, experiment_id) == [left]
+    assert client.get_run(finished).info.status == runs.FINISHED
+    assert client.get_run(left).info.status == runs.KILLED
 
 
 # --- 3. hangs: a server that answers /health and stalls the API; an HTML 404 (5.) ---
@@ -179,15 +178,15 @@ def stalling_server():
 def test_a_server_whose_api_stalls_fails_within_the_timeout(stalling_server):
     uri = stalling_server()
     started = time.perf_counter()
-    with pytest.raises(tracking.TrackingError, match=f"^MLFLOW_TRACKING_URI={uri}: no MLflow"):
-        tracking.check_reachable(uri, 1.0)
+    with pytest.raises(runs.TrackingError, match=f"^MLFLOW_TRACKING_URI={uri}: no MLflow"):
+        runs.check_reachable(uri, 1.0)
     assert time.perf_counter() - started < 5
 
 
 def test_a_server_answering_html_404s_is_refused_in_one_line(stalling_server):
     uri = stalling_server(html=True)
-    with pytest.raises(tracking.TrackingError) as err:
-        tracking.check_reachable(uri, 1.0)
+    with pytest.raises(runs.TrackingError) as err:
+        runs.check_reachable(uri, 1.0)
     message = str(err.value)
     assert message.startswith(f"MLFLOW_TRACKING_URI={uri}: this is not an MLflow tracking server")
     assert "HTTP 404" in message and "<" not in message and "\n" not in message
@@ -195,7 +194,7 @@ def test_a_server_answering_html_404s_is_refused_in_one_line(stalling_server):
 
 def test_mlflows_http_calls_are_bounded_unless_the_environment_says_otherwise():
     out = subprocess.run(
-        [sys.executable, "-c", "import os, ffrepro.tracking; e = os.environ; print("
+        [sys.executable, "-c", "import os, ffrepro.tracking.runs; e = os.environ; print("
          "e['MLFLOW_HTTP_REQUEST_TIMEOUT'], e['MLFLOW_HTTP_REQUEST_MAX_RETRIES'])"],
         env={k: v for k, v in os.environ.items() if not k.startswith("MLFLOW_HTTP")}
         | {"MLFLOW_HTTP_REQUEST_MAX_RETRIES": "5"},
@@ -289,14 +288,14 @@ def test_a_job_needing_more_memory_than_the_machine_is_refused_with_the_estimate
 def test_an_empty_store_or_experiment_is_refused_not_taken_for_the_working_directory(
     tmp_path, monkeypatch
 ):
-    monkeypatch.setattr(tracking, "USER_URI", None)
+    monkeypatch.setattr(runs, "USER_URI", None)
     monkeypatch.setenv("FFREPRO_STORE", "")
     cfg = OmegaConf.create({"paths": {"store": ""}, "tracking": {"root": str(tmp_path / "ml")},
                             "report": {"dir": str(tmp_path / "r"), "name": None}})  # fmt: skip
     with pytest.raises(ConfigError, match=r"^FFREPRO_STORE= \(paths.store\): is empty"):
         check_paths(cfg)
-    with pytest.raises(tracking.TrackingError, match="^tracking.experiment='': must be a name"):
-        tracking.setup(OmegaConf.create({"root": str(tmp_path / "ml"), "experiment": ""}))
+    with pytest.raises(runs.TrackingError, match="^tracking.experiment='': must be a name"):
+        runs.setup(OmegaConf.create({"root": str(tmp_path / "ml"), "experiment": ""}))
     assert not (tmp_path / "ml").exists()
 
 
@@ -343,14 +342,14 @@ def test_store_entries_are_linked_with_a_users_sqlite_uri(tmp_path, monkeypatch)
 
     monkeypatch.chdir(tmp_path)
     uri = f"sqlite:///{tmp_path / 'user.db'}"
-    monkeypatch.setattr(tracking, "USER_URI", uri)
+    monkeypatch.setattr(runs, "USER_URI", uri)
     monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)  # (restored after: MLflow exports it)
-    experiment_id = tracking.setup(OmegaConf.create({"root": str(tmp_path / "x"),
+    experiment_id = runs.setup(OmegaConf.create({"root": str(tmp_path / "x"),
                                                      "experiment": "u"}))  # fmt: skip
     entry = tmp_path / "entry.npz"
     entry.write_bytes(b"results")
-    with tracking.job_run(experiment_id, "links", {}) as run_id:
-        tracking.log(run_id, tracking.Logged(stored=[(entry, "runtime")]))
+    with runs.job_run(experiment_id, "links", {}) as run_id:
+        runs.log(run_id, records.Logged(store_entries=[(entry, "runtime")]))
     artifact_uri = MlflowClient(uri).get_run(run_id).info.artifact_uri
     assert "://" not in artifact_uri  # (the case of issue 24: a bare path)
     linked = Path(artifact_uri).resolve() / "runtime" / "entry.npz"
@@ -425,28 +424,28 @@ def test_a_full_disk_names_the_file_and_leaves_the_old_one_whole(tmp_path):
 # --- 5. a damaged or empty MLflow database ---
 
 
-@pytest.mark.skipif(bool(tracking.USER_URI), reason="MLFLOW_TRACKING_URI set by the user")
+@pytest.mark.skipif(bool(runs.USER_URI), reason="MLFLOW_TRACKING_URI set by the user")
 def test_a_truncated_mlflow_db_is_named_in_one_line_and_an_empty_one_warned_about(
     tmp_path, capsys
 ):
     from mlflow.tracking import MlflowClient
 
-    experiment_id = tracking.setup(OmegaConf.create({"root": str(tmp_path / "a"),
+    experiment_id = runs.setup(OmegaConf.create({"root": str(tmp_path / "a"),
                                                      "experiment": "t"}))  # fmt: skip
     for i in range(20):
         MlflowClient().create_run(experiment_id, tags={"i": str(i) * 1000})
     data = (tmp_path / "a" / "mlflow.db").read_bytes()
     (tmp_path / "b").mkdir()
     (tmp_path / "b" / "mlflow.db").write_bytes(data[: len(data) // 3])
-    with pytest.raises(tracking.TrackingError) as err:
-        tracking.setup(OmegaConf.create({"root": str(tmp_path / "b"), "experiment": "t"}))
+    with pytest.raises(runs.TrackingError) as err:
+        runs.setup(OmegaConf.create({"root": str(tmp_path / "b"), "experiment": "t"}))
     message = str(err.value)
     assert message.startswith(f"{tmp_path / 'b' / 'mlflow.db'}: the MLflow database cannot be")
     assert "\n" not in message
     (tmp_path / "c").mkdir()
     (tmp_path / "c" / "mlflow.db").write_bytes(b"")
     capsys.readouterr()
-    tracking.setup(OmegaConf.create({"root": str(tmp_path / "c"), "experiment": "t"}))
+    runs.setup(OmegaConf.create({"root": str(tmp_path / "c"), "experiment": "t"}))
     assert f"warning: the MLflow database {tmp_path / 'c' / 'mlflow.db'} is empty" in (
         capsys.readouterr().err
     )

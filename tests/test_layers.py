@@ -1,5 +1,6 @@
 """The imports between ffrepro's parts point one way: rules (agents) <- compiled loops (kernels) <-
-drivers <- stages <- pipeline <- CLI, with the lake (envs) and the random numbers (rng) below them.
+drivers <- MLflow tracking <- stages <- pipeline <- CLI, with the lake (envs) and the random
+numbers (rng) below them; and only ``tracking/runs.py`` imports MLflow.
 
 A part is a subpackage (``agents``, ``envs``, ...) or a top-level module (``config``, ``report``,
 ...); ``ffrepro`` is the package's own ``__init__``. Every import counts, also one inside a
@@ -18,7 +19,8 @@ import ffrepro
 SRC = Path(ffrepro.__file__).parent
 
 # Each part may import only parts of a lower layer, never these.
-LAYERS = ["rng", "envs", "agents", "kernels", "drivers", "stages", "pipeline", "__main__"]
+LAYERS = ["rng", "envs", "agents", "kernels", "drivers", "tracking", "stages", "pipeline",
+          "__main__"]  # fmt: skip
 
 
 def _part(root: Path, dotted: str) -> str | None:
@@ -137,7 +139,7 @@ def test_graph_reads_every_import_form(tmp_path):
 @pytest.mark.parametrize("check", ["cycles", "layers"])
 def test_ffrepro_imports_point_one_way(check):
     graph = import_graph(SRC)
-    assert {"agents", "kernels", "envs", "stages"} <= set(graph)  # the source was read
+    assert {"agents", "kernels", "envs", "tracking", "stages"} <= set(graph)  # the source was read
     if check == "cycles":
         assert cycles(graph) == [], "import cycles between ffrepro's parts"
     else:
@@ -148,6 +150,50 @@ def test_rng_imports_no_subpackage():
     """The random numbers are a leaf: only the package's own ``__init__`` (the Numba cache)."""
     graph = import_graph(SRC)
     assert "rng" in graph and graph["rng"] <= {"ffrepro"}
+
+
+def _mlflow_imports(tree: ast.AST) -> list[int]:
+    """Lines that import mlflow: ``import``/``from`` statements anywhere (lazy ones included),
+    and ``importlib.import_module("mlflow...")`` / ``__import__("mlflow...")``."""
+    lines = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom) and not node.level:
+            names = [node.module or ""]
+        elif isinstance(node, ast.Call) and node.args and isinstance(node.args[0], ast.Constant):
+            func = node.func
+            called = func.attr if isinstance(func, ast.Attribute) else getattr(func, "id", "")
+            names = [str(node.args[0].value)] if called in ("import_module", "__import__") else []
+        else:
+            continue
+        if any(name == "mlflow" or name.startswith("mlflow.") for name in names):
+            lines.append(node.lineno)
+    return lines
+
+
+def test_only_tracking_runs_imports_mlflow():
+    """In the package and in its Hydra plugins (the launchers): every other module goes through
+    :mod:`ffrepro.tracking.runs`."""
+    src = SRC.parent
+    found = {
+        path.relative_to(src).as_posix(): lines
+        for path in sorted(src.rglob("*.py"))
+        if (lines := _mlflow_imports(ast.parse(path.read_text(), str(path))))
+    }
+    assert set(found) == {"ffrepro/tracking/runs.py"}, found
+
+
+def test_the_scan_sees_lazy_and_dynamic_imports():
+    code = """
+def f():
+    from mlflow.entities import Metric
+    import os, mlflow.tracking
+    importlib.import_module("mlflow")
+import mlflowish
+from . import mlflow
+"""
+    assert _mlflow_imports(ast.parse(code)) == [3, 4, 5]
 
 
 def test_the_rules_loops_and_drivers_draw_no_progress_bars():

@@ -1,37 +1,36 @@
 """Where MLflow writes (the configured store, however many times a process sets it up) and
-what: params with the same keys in every run, the sweep's overrides, Table 2 as metrics, the
-per-episode series in bins; and that only the tracking module imports MLflow, on first use."""
+what: params with the same keys in every run, the sweep's params and name, a study job's name,
+Table 2 as metrics and tags, headline numbers and per-episode series under their own prefixes;
+and that MLflow is imported on first use."""
 
-import ast
 import json
 import math
 import subprocess
 import sys
-from pathlib import Path
+import time
 
 import numpy as np
 import pytest
 from mlflow.tracking import MlflowClient
 from omegaconf import OmegaConf
 
-import ffrepro
-from ffrepro import tracking
 from ffrepro.stages.metrics import binned
+from ffrepro.tracking import reaping, records, runs
 
 
-@pytest.mark.skipif(bool(tracking.USER_URI), reason="MLFLOW_TRACKING_URI set by the user")
+@pytest.mark.skipif(bool(runs.USER_URI), reason="MLFLOW_TRACKING_URI set by the user")
 def test_each_setup_uses_its_own_root_and_keeps_artifacts_beside_the_database(tmp_path):
     for name in ("a", "b"):  # set_tracking_uri exports MLFLOW_TRACKING_URI after the first one
         cfg = OmegaConf.create({"root": str(tmp_path / name), "experiment": f"exp_{name}"})
-        experiment_id = tracking.setup(cfg)
+        experiment_id = runs.setup(cfg)
         experiment = MlflowClient().get_experiment(experiment_id)
         assert experiment.artifact_location == (tmp_path / name / "artifacts").as_uri()
         assert (tmp_path / name / "mlflow.db").exists()
 
 
 def test_every_run_logs_the_same_param_keys_without_machine_paths(make_cfg):
-    on, off = (tracking.params_of(make_cfg(f"curriculum={c}")) for c in ("on", "off"))
-    one = tracking.params_of(make_cfg("agent=q"))
+    on, off = (records.params_of(make_cfg(f"curriculum={c}")) for c in ("on", "off"))
+    one = records.params_of(make_cfg("agent=q"))
     assert on.keys() == off.keys() == one.keys()
     assert (on["curriculum.n_e"], off["curriculum.n_e"]) == ("100", "none")  # n/a: none
     assert (on["curriculum.episodes"], off["curriculum.episodes"]) == ("none", "6000")
@@ -44,82 +43,95 @@ def test_every_run_logs_the_same_param_keys_without_machine_paths(make_cfg):
     )
 
 
-def test_swept_overrides_become_params_mlflow_accepts():
-    params = tracking.swept_params(
+def _sweep_cfg(task, sweeper_params=None, seed=0, tests=50, env=None):
+    return OmegaConf.create({
+        "seed": seed, "tests": tests, "env": env or {"map": "lake100"},
+        "hydra": {"overrides": {"task": task}, "sweeper": {"params": sweeper_params}},
+    })  # fmt: skip
+
+
+def test_a_sweeps_params_are_its_overrides_and_always_its_seed_tests_and_map():
+    params = records.sweep_params(_sweep_cfg(
         ["agent=all", "curriculum=on,off", "+agent.variants.mine={shield:true}", "~tests"],
-        {"seed": "0,1"},
-    )
+        {"seed": "0,1"}, seed=0, tests=50,
+    ))  # fmt: skip
     assert params == {"agent": "all", "curriculum": "on,off", "tests": "", "seed": "0,1",
-                      "agent.variants.mine": "{shield:true}"}  # fmt: skip
+                      "agent.variants.mine": "{shield:true}", "map": "lake100"}  # fmt: skip
+    generated = {"map": "generated", "generator": {"seed": 7}}
+    plain = records.sweep_params(_sweep_cfg(["curriculum=on,off"], seed=1, tests=3, env=generated))
+    assert plain == {"curriculum": "on,off", "seed": "1", "tests": "3", "map": "generated 7"}
 
 
-def test_table2_metrics_keep_the_percent_and_add_a_rate_per_million_steps():
-    rows = [
-        {"measure": "unsafe_pct_steps", "variant": "shielded", "wo_cl": 0.001539,
-         "w_cl": 0.001219, "ratio": 1.263},
-        {"measure": "unsafe_pct_steps", "variant": "fear_field", "wo_cl": 0.0, "w_cl": 1.5e-05,
-         "ratio": float("nan")},
-        {"measure": "unsafe_pct_eq14", "variant": "shielded", "wo_cl": 9.0, "w_cl": 9.0,
-         "ratio": 1.0},
-    ]  # fmt: skip
-    metrics = tracking.sweep_metrics(rows)
-    assert metrics == pytest.approx({
+def test_two_sweeps_with_different_seeds_are_told_apart_by_name():
+    started = time.mktime((2026, 12, 21, 23, 50, 0, 0, 0, -1))
+    one = records.sweep_params(_sweep_cfg(["agent=all", "curriculum=on,off", "seed=1"]))
+    zero = records.sweep_params(_sweep_cfg(["agent=all", "curriculum=on,off"]))
+    assert records.sweep_name(one, started) == "seed=1 · agent=all curriculum=on,off · 12-21 23:50"
+    assert records.sweep_name(zero, started) == "seed=0 · agent=all curriculum=on,off · 12-21 23:50"
+    assert records.sweep_name(records.sweep_params(_sweep_cfg([])), started).startswith(
+        "seed=0 · defaults · "
+    )
+
+
+def test_a_study_jobs_name_gives_its_map_factor_and_level(make_cfg):
+    cfg = make_cfg("experiment=robustness_smoke", "env.generator.seed=2",
+                   "study.factor=n_e", "study.level=10")  # fmt: skip
+    assert records.job_name(cfg, "all") == "generated 2 · n_e=10 · all-cl_on-seed0"
+    replication = make_cfg("experiment=robustness_smoke", "env.generator.seed=1", "curriculum=off")
+    assert records.job_name(replication, "all") == "generated 1 · defaults · all-cl_off-seed0"
+    assert records.job_name(make_cfg(), "all") == "all-cl_on-seed0"  # not a study's
+
+
+def test_table2_goes_to_metrics_in_percent_and_per_million_and_to_one_tag_a_row():
+    def row(variant, off, on, ratio):
+        return records.Table2Row(variant=variant, label=variant, wo_cl=records.Interval(*off),
+                                 w_cl=records.Interval(*on), ratio=records.Interval(*ratio))  # fmt: skip
+
+    nan = float("nan")
+    results = records.SweepResults(table2=[
+        row("shielded", (0.001539, 0.001404, 0.001669), (0.001219, 0.0011, 0.00133),
+            (1.263, 1.1, 1.4)),
+        row("fear_field", (0.0, 0.0, 0.0), (1.5e-05, 0.0, 4.5e-05), (nan, nan, nan)),
+    ], verdicts={"H1": "agrees"}, note="Table 2 ...")  # fmt: skip
+    logged = records.sweep_results(results)
+    assert logged.metrics == pytest.approx({
         "table2/shielded/off": 0.001539, "table2/shielded/off_per_1M_steps": 15.39,
         "table2/shielded/on": 0.001219, "table2/shielded/on_per_1M_steps": 12.19,
         "table2/shielded/ratio": 1.263,
         "table2/fear_field/off": 0.0, "table2/fear_field/off_per_1M_steps": 0.0,
         "table2/fear_field/on": 1.5e-05, "table2/fear_field/on_per_1M_steps": 0.15,
-    })  # fmt: skip  (an undefined ratio is left out; only the per-step measure)
+    })  # fmt: skip  (an undefined ratio is left out)
+    assert logged.tags["table2/shielded"] == (
+        "W/o CL 0.001539 [0.001404, 0.001669] | W/ CL 0.001219 [0.0011, 0.00133] | "
+        "ratio 1.263 [1.1, 1.4]"
+    )
+    assert logged.tags["claim/H1"] == "agrees"
+    assert logged.tags["mlflow.note.content"] == "Table 2 ..."
 
 
-def _mlflow_imports(tree: ast.AST) -> list[int]:
-    """Lines that import mlflow: ``import``/``from`` statements anywhere (lazy ones included),
-    and ``importlib.import_module("mlflow...")`` / ``__import__("mlflow...")``."""
-    lines = []
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            names = [alias.name for alias in node.names]
-        elif isinstance(node, ast.ImportFrom) and not node.level:
-            names = [node.module or ""]
-        elif isinstance(node, ast.Call) and node.args and isinstance(node.args[0], ast.Constant):
-            func = node.func
-            called = func.attr if isinstance(func, ast.Attribute) else getattr(func, "id", "")
-            names = [str(node.args[0].value)] if called in ("import_module", "__import__") else []
-        else:
-            continue
-        if any(name == "mlflow" or name.startswith("mlflow.") for name in names):
-            lines.append(node.lineno)
-    return lines
-
-
-def test_only_the_tracking_module_imports_mlflow():
-    """In the package and in its Hydra plugins (the launcher, the study's sweeper)."""
-    src = Path(ffrepro.__file__).parents[1]
-    found = {
-        path.relative_to(src).as_posix(): lines
-        for path in sorted(src.rglob("*.py"))
-        if (lines := _mlflow_imports(ast.parse(path.read_text(), str(path))))
-    }
-    assert set(found) == {"ffrepro/tracking.py"}, found
-
-
-def test_the_scan_sees_lazy_and_dynamic_imports():
-    code = """
-def f():
-    from mlflow.entities import Metric
-    import os, mlflow.tracking
-    importlib.import_module("mlflow")
-import mlflowish
-from . import mlflow
-"""
-    assert _mlflow_imports(ast.parse(code)) == [3, 4, 5]
+def test_headline_numbers_and_curves_go_under_their_own_prefixes():
+    headline = records.Headline(
+        unsafe_pct_steps=0.5, unsafe_per_1M_steps=5000.0, unsafe_total=3, goal_rate=0.9,
+        converged_share_slippery=float("nan"), shield_blocks=7, ff_blocks=2,
+        retrainings_mean=1.5, unsafe_by_cause={"unsafe_greedy_unshielded": 3},
+    )  # fmt: skip
+    curve = ([0, 20], [1.0, 2.0])
+    curves = records.Curves(reward_mean=curve, reward_eq13=curve, unsafe_count=curve,
+                            shield_blocks=curve, ff_blocks=curve)  # fmt: skip
+    logged = records.job_results({"q": headline}, {"q": curves})
+    assert logged.metrics["result/q/shield_blocks"] == 7.0  # the job's total, not a series
+    assert logged.metrics["result/q/unsafe_greedy_unshielded"] == 3.0
+    series = ("reward_mean", "reward_eq13", "unsafe_count", "shield_blocks", "ff_blocks")
+    assert set(logged.series) == {f"curve/q/{k}" for k in series}
+    assert logged.series["curve/q/shield_blocks"] == curve
+    assert [k for k in logged.metrics if not k.startswith("result/q/")] == []
 
 
 def test_mlflow_is_imported_only_when_a_run_needs_it():
     """The CLI's entry, tracking and the stages import no MLflow: ``stage=map``, a config error
     or a stage's module does not pay its seconds of imports."""
     code = (
-        "import sys, ffrepro.__main__, ffrepro.tracking, ffrepro.pipeline, ffrepro.sweep; "
+        "import sys, ffrepro.__main__, ffrepro.tracking.runs, ffrepro.pipeline, ffrepro.sweep; "
         "assert 'mlflow' not in sys.modules, 'mlflow imported'"
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
@@ -136,7 +148,7 @@ def test_a_series_is_binned_within_each_period():
     assert steps == [0, 2] and means[0] == 1.0 and math.isnan(means[1])  # NaNs left out
 
 
-@pytest.mark.skipif(bool(tracking.USER_URI), reason="MLFLOW_TRACKING_URI set by the user")
+@pytest.mark.skipif(bool(runs.USER_URI), reason="MLFLOW_TRACKING_URI set by the user")
 def test_log_sends_everything_in_batches_mlflow_accepts(tmp_path, monkeypatch):
     """A tracking server takes at most 1000 values a batch, 100 of them params (the SQLite
     store takes more): 150 params and 1,101 metric values need two batches; NaNs left out."""
@@ -148,10 +160,10 @@ def test_log_sends_everything_in_batches_mlflow_accepts(tmp_path, monkeypatch):
         return log_batch(self, run_id, metrics=metrics, params=params, tags=tags, **kwargs)
 
     monkeypatch.setattr(MlflowClient, "log_batch", spy)
-    experiment_id = tracking.setup(OmegaConf.create({"root": str(tmp_path), "experiment": "t"}))
-    with tracking.job_run(experiment_id, "batches", {}) as run_id:
+    experiment_id = runs.setup(OmegaConf.create({"root": str(tmp_path), "experiment": "t"}))
+    with runs.job_run(experiment_id, "batches", {}) as run_id:
         (tmp_path / "a.txt").write_text("a")
-        tracking.log(run_id, tracking.Logged(
+        runs.log(run_id, records.Logged(
             params={f"p{i}": str(i) for i in range(150)},
             metrics={"one": 1.0, "undefined": float("nan")},
             series={"s": (list(range(1100)), [0.5] * 1099 + [float("nan")]),
@@ -170,16 +182,16 @@ def test_log_sends_everything_in_batches_mlflow_accepts(tmp_path, monkeypatch):
     assert [a.path for a in client.list_artifacts(run_id, "files")] == ["files/a.txt"]
 
 
-@pytest.mark.skipif(bool(tracking.USER_URI), reason="MLFLOW_TRACKING_URI set by the user")
+@pytest.mark.skipif(bool(runs.USER_URI), reason="MLFLOW_TRACKING_URI set by the user")
 def test_store_entries_are_linked_into_a_local_artifact_store_and_other_files_copied(tmp_path):
     """A result-store entry is the same file in the run's artifacts (one inode, two names: no
     second copy of a job's 85 MB); a job's other files are copies."""
-    experiment_id = tracking.setup(OmegaConf.create({"root": str(tmp_path), "experiment": "l"}))
+    experiment_id = runs.setup(OmegaConf.create({"root": str(tmp_path), "experiment": "l"}))
     entry, table = tmp_path / "entry.npz", tmp_path / "table.csv"
     entry.write_bytes(b"results")
     table.write_text("a,b")
-    with tracking.job_run(experiment_id, "links", {}) as run_id:
-        tracking.log(run_id, tracking.Logged(stored=[(entry, "runtime")],
+    with runs.job_run(experiment_id, "links", {}) as run_id:
+        runs.log(run_id, records.Logged(store_entries=[(entry, "runtime")],
                                              artifacts=[(table, None)]))  # fmt: skip
     client = MlflowClient()
     assert {a.path for a in client.list_artifacts(run_id)} == {"runtime", "table.csv"}
@@ -190,7 +202,7 @@ def test_store_entries_are_linked_into_a_local_artifact_store_and_other_files_co
     assert (folder / "table.csv").read_text() == "a,b"
 
 
-@pytest.mark.skipif(bool(tracking.USER_URI), reason="MLFLOW_TRACKING_URI set by the user")
+@pytest.mark.skipif(bool(runs.USER_URI), reason="MLFLOW_TRACKING_URI set by the user")
 def test_the_runs_of_a_job_slurm_ended_are_named_and_one_left_running_is_killed(
     tmp_path, monkeypatch
 ):
@@ -200,30 +212,31 @@ def test_the_runs_of_a_job_slurm_ended_are_named_and_one_left_running_is_killed(
     is left alone."""
     for name in ("SLURM_JOB_ID", "SLURM_ARRAY_JOB_ID", "SLURM_ARRAY_TASK_ID"):
         monkeypatch.delenv(name, raising=False)
-    assert "slurm_job" not in tracking.process_tags()
+    assert "slurm_job" not in reaping.process_tags()
     monkeypatch.setenv("SLURM_JOB_ID", "9")
-    assert tracking.process_tags()["slurm_job"] == "9"
-    experiment_id = tracking.setup(OmegaConf.create({"root": str(tmp_path), "experiment": "s"}))
+    assert reaping.process_tags()["slurm_job"] == "9"
+    experiment_id = runs.setup(OmegaConf.create({"root": str(tmp_path), "experiment": "s"}))
     sweep = tmp_path / "sweep"
     sweep.mkdir()
-    parent = tracking.start_sweep(experiment_id, "sweep", {}, {})
-    (sweep / tracking.PARENT_FILE).write_text(parent)
+    parent = runs.start_sweep(experiment_id, "sweep", {}, {})
+    (sweep / runs.PARENT_FILE).write_text(parent)
     client = MlflowClient()
-    runs = {}
+    job_runs = {}
     for job, status in (("7_0", "KILLED"), ("7_1", "RUNNING"), ("8_1", "RUNNING")):
         array, task = job.split("_")
         monkeypatch.setenv("SLURM_ARRAY_JOB_ID", array)
         monkeypatch.setenv("SLURM_ARRAY_TASK_ID", task)
-        tags = tracking.process_tags() | {"mlflow.parentRunId": parent}
-        runs[job] = client.create_run(experiment_id, tags=tags).info.run_id
+        tags = reaping.process_tags() | {"mlflow.parentRunId": parent}
+        job_runs[job] = client.create_run(experiment_id, tags=tags).info.run_id
         if status != "RUNNING":
-            client.set_terminated(runs[job], status)
-    assert tracking.end_slurm_job_runs(sweep, "s", "7_0") == [
-        f"MLflow run {runs['7_0']} ended KILLED"
+            client.set_terminated(job_runs[job], status)
+    parent_of_sweep = runs.parent_run_id(sweep)
+    assert reaping.end_slurm_job_runs(client, parent_of_sweep, "s", "7_0") == [
+        f"MLflow run {job_runs['7_0']} ended KILLED"
     ]
-    assert tracking.end_slurm_job_runs(sweep, "s", "7_1") == [
-        f"MLflow run {runs['7_1']} ended KILLED (left RUNNING)"
+    assert reaping.end_slurm_job_runs(client, parent_of_sweep, "s", "7_1") == [
+        f"MLflow run {job_runs['7_1']} ended KILLED (left RUNNING)"
     ]
-    assert client.get_run(runs["7_1"]).info.status == "KILLED"
-    assert client.get_run(runs["8_1"]).info.status == "RUNNING"
-    tracking.end_run(parent, tracking.FINISHED)
+    assert client.get_run(job_runs["7_1"]).info.status == "KILLED"
+    assert client.get_run(job_runs["8_1"]).info.status == "RUNNING"
+    runs.end_run(parent, runs.FINISHED)

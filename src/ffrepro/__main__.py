@@ -15,7 +15,8 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
-from ffrepro import CONF_DIR, tracking
+from ffrepro import CONF_DIR
+from ffrepro.tracking import interrupts, runs
 from ffrepro.config import ConfigError, check_paths, validate
 from ffrepro.store import CannotWrite, Damaged, NotFinite
 
@@ -34,7 +35,7 @@ def _stop(cfg: DictConfig, code: int, message: str) -> None:
 
 @hydra.main(config_path=CONF_DIR, config_name="config", version_base="1.3")
 def _job(cfg: DictConfig) -> None:
-    with tracking.stop_on_signals():  # in launcher processes too
+    with interrupts.stop_on_signals():  # in launcher processes too
         try:
             validate(cfg)
         except ConfigError as err:
@@ -50,9 +51,9 @@ def _job(cfg: DictConfig) -> None:
             map_stage.run(lake_map(cfg), title, out_dir)
             return
         try:
-            tracking.check_reachable(tracking.USER_URI or "")  # before the heavy imports
+            runs.check_reachable(runs.USER_URI or "")  # before the heavy imports
             check_paths(cfg, report=cfg.stage == "report")
-        except tracking.TrackingError as err:
+        except runs.TrackingError as err:
             _stop(cfg, 1, str(err))
         except ConfigError as err:
             _stop(cfg, 2, f"invalid config: {err}")
@@ -61,7 +62,7 @@ def _job(cfg: DictConfig) -> None:
 
         try:
             report_on_demand(cfg) if cfg.stage == "report" else run_job(cfg)
-        except (FileNotFoundError, Damaged, NotFinite, CannotWrite, tracking.TrackingError) as err:
+        except (FileNotFoundError, Damaged, NotFinite, CannotWrite, runs.TrackingError) as err:
             # a stage run alone without what it reads; a damaged job file; a result that
             # overflowed; a full disk; an unusable MLflow
             _stop(cfg, 1, str(err))
@@ -69,7 +70,7 @@ def _job(cfg: DictConfig) -> None:
 
 def main() -> None:
     """The CLI; SIGINT or SIGTERM outside a job (a sweep's start or end) ends its runs too."""
-    with tracking.stop_on_signals():
+    with interrupts.stop_on_signals():
         _job()
 
 

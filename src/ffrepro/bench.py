@@ -216,7 +216,7 @@ def bench_sweep(sweep_dir: Path, cfg, repeat: int) -> dict[str, float]:
             for _ in range(repeat)
         )
     code = "import time; t = time.perf_counter(); import ffrepro.pipeline, ffrepro.sweep, "
-    code += "ffrepro.plots; ffrepro.tracking.import_client(); "
+    code += "ffrepro.plots; ffrepro.tracking.runs.import_client(); "
     code += "print(time.perf_counter() - t)"
     out["job_imports_seconds"] = min(
         float(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

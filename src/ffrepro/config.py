@@ -293,7 +293,7 @@ def check_paths(cfg: DictConfig, report: bool = False) -> None:
     """The folders the run writes to: the result store, the embedded MLflow store (unless
     ``MLFLOW_TRACKING_URI`` names another) and, with ``report``, the reports."""
     writable_folder(cfg.paths.store, _from_env(cfg.paths.store, "paths.store", "FFREPRO_STORE"))
-    from ffrepro.tracking import USER_URI  # (read before MLflow exports its own)
+    from ffrepro.tracking.runs import USER_URI  # (read before MLflow exports its own)
 
     if not USER_URI:
         root = cfg.tracking.root

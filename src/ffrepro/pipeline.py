@@ -3,8 +3,9 @@
 ``stage=all`` runs pretrain -> runtime -> metrics -> figures. A stage run alone takes what the
 earlier ones stored (:mod:`ffrepro.store`): ``runtime`` pretrains only on a cache miss, ``metrics``
 and ``figures`` need the runtime results of the same config. Each step returns its part of the
-job's summary.json and what to log (:class:`ffrepro.tracking.Logged`); only
-:mod:`ffrepro.tracking` talks to MLflow.
+job's summary.json and what to log (:class:`ffrepro.tracking.records.Logged`, made from the
+stages' records by :mod:`ffrepro.tracking.records`); only :mod:`ffrepro.tracking.runs` talks to
+MLflow.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
-from ffrepro import source_hash, tracking
+from ffrepro import source_hash
 from ffrepro.context import JobContext
 from ffrepro.drivers.pretraining import Pretrained
 from ffrepro.drivers.runtime import RuntimeResult
@@ -31,7 +32,8 @@ from ffrepro.stages import pretrain as pretrain_stage
 from ffrepro.stages import runtime as runtime_stage
 from ffrepro.store import write_text
 from ffrepro.tables import write_csv
-from ffrepro.tracking import Logged
+from ffrepro.tracking import provenance, records, runs
+from ffrepro.tracking.records import Logged, Pretraining
 
 PIPELINE = ("pretrain", "runtime", "metrics", "figures")
 
@@ -54,10 +56,10 @@ def setup_step(job: JobContext, _: Carried) -> tuple[dict, Logged]:
     out = job.out_dir
     files = [
         write_text(out / "config.yaml", OmegaConf.to_yaml(job.cfg, resolve=True)),
-        write_text(out / "versions.json", json.dumps(tracking.versions(), indent=1)),
+        write_text(out / "versions.json", json.dumps(provenance.versions(), indent=1)),
         write_text(out / "map.txt", map_text(job.desc)),  # the lake, whichever env.map made it
     ]
-    params = tracking.params_of(job.cfg) | {"map_hash": map_hash(job.desc)}
+    params = records.params_of(job.cfg) | {"map_hash": map_hash(job.desc)}
     return {}, Logged(params=params, artifacts=[(path, None) for path in files])
 
 
@@ -66,11 +68,12 @@ def pretrain_step(job: JobContext, carried: Carried) -> tuple[dict, Logged]:
     p = carried.pretrained
     summary = {"greedy_success": p.greedy_success, "cached": cached, "loop_seconds": p.loop_seconds}
     stored = job.store.path("pretrain", job.pretrain_key(job.pretrain_settings()))
-    metrics = {
-        "pretrain/greedy_success": p.greedy_success,
-        "pretrain/goal_rate_last_100": float((p.outcome[:, -100:] == GOAL).mean()),
-    }
-    return {"pretrain": summary}, Logged(metrics=metrics, stored=[(stored, "pretrain")])
+    logged = records.pretraining(Pretraining(
+        greedy_success=p.greedy_success,
+        goal_rate_last_100=float((p.outcome[:, -100:] == GOAL).mean()),
+    ))  # fmt: skip
+    logged.store_entries.append((stored, "pretrain"))
+    return {"pretrain": summary}, logged
 
 
 def _runtime_logged(job: JobContext, result: RuntimeResult, cached: bool) -> tuple[dict, Logged]:
@@ -82,7 +85,7 @@ def _runtime_logged(job: JobContext, result: RuntimeResult, cached: bool) -> tup
         "lane_steps": int(result.episodes.steps.sum()),
     }
     stored = job.store.path("runtime", job.runtime_key())
-    return {"runtime": summary}, Logged(stored=[(stored, "runtime")])
+    return {"runtime": summary}, Logged(store_entries=[(stored, "runtime")])
 
 
 def runtime_step(job: JobContext, carried: Carried) -> tuple[dict, Logged]:
@@ -142,19 +145,16 @@ def run_job(cfg: DictConfig) -> dict:
     stages = PIPELINE if cfg.stage == "all" else (cfg.stage,)
     curriculum = "on" if cfg.curriculum.enabled else "off"
     agent = hydra_cfg.runtime.choices.get("agent", "custom")
-    commit = tracking.git_commit()
     tags = {
         "agent": agent, "variants": ",".join(v.name for v in job.variants),
         "curriculum": curriculum, "seed": str(cfg.seed), "tests": str(cfg.tests),
-        "stage": cfg.stage, "git_commit": commit,
-        "overrides": " ".join(hydra_cfg.overrides.task) or "(none)",
+        "stage": cfg.stage, "overrides": " ".join(hydra_cfg.overrides.task) or "(none)",
         "code_version": source_hash(),
-        tracking.GIT_COMMIT: commit.removesuffix("-dirty"),
-    }  # fmt: skip
-    experiment_id = tracking.setup(cfg.tracking)
-    parent = tracking.parent_run_id(hydra_cfg.sweep.dir) if multirun else None
-    name = f"{agent}-cl_{curriculum}-seed{cfg.seed}"
-    with tracking.job_run(experiment_id, name, tags, parent) as run_id:
+    } | records.provenance_tags(provenance.git_commit())  # fmt: skip
+    experiment_id = runs.setup(cfg.tracking)
+    parent = runs.parent_run_id(hydra_cfg.sweep.dir) if multirun else None
+    name = records.job_name(cfg, agent)
+    with runs.job_run(experiment_id, name, tags, parent) as run_id:
         summary = {
             "run_id": run_id,
             "curriculum": curriculum,
@@ -172,16 +172,14 @@ def run_job(cfg: DictConfig) -> dict:
             entries, logged = step(job, carried)
             summary |= entries
             logging = time.perf_counter()
-            tracking.log(run_id, logged)
+            runs.log(run_id, logged)
             seconds[step.__name__.removesuffix("_step")] = logging - start
             seconds["logging"] += time.perf_counter() - logging
         summary["step_seconds"] = seconds
         summary["wall_seconds"] = time.perf_counter() - started
         path = write_text(out_dir / "summary.json", json.dumps(summary, indent=1, default=float))
-        tracking.log(
-            run_id,
-            Logged(metrics={"job/wall_seconds": summary["wall_seconds"]}, artifacts=[(path, None)]),
-        )
+        runs.log(run_id, Logged(metrics={records.WALL_SECONDS: summary["wall_seconds"]},
+                                artifacts=[(path, None)]))  # fmt: skip
     print_summary(summary, out_dir)
     return summary
 

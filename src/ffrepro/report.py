@@ -31,6 +31,7 @@ from ffrepro.tables import (
     write_csv,
     write_table,
 )
+from ffrepro.tracking.records import Interval, SweepResults, Table2Row
 
 
 @dataclass
@@ -114,6 +115,19 @@ def note(built: Report) -> str:
     verdicts = [f"- {v.claim}: **{v.verdict}**" for v in built.claims.values()]
     head = "Table 2: unsafe states, % of performed steps (95% bootstrap intervals)"
     return "\n".join([head, "", *table2_beside_paper(built.table2), "", "Claims:", "", *verdicts])
+
+
+def results(built: Report) -> SweepResults:
+    """What the sweep's MLflow run carries (:mod:`ffrepro.tracking.records`): Table 2's rows in
+    % of performed steps with their intervals, the verdicts and the note."""
+    rows = [
+        Table2Row(variant=r["variant"], label=r["label"],
+                  **{k: Interval(r[k], r[f"{k}_low"], r[f"{k}_high"])
+                     for k in ("wo_cl", "w_cl", "ratio")})
+        for r in built.table2 if r["measure"] == "unsafe_pct_steps"
+    ]  # fmt: skip
+    verdicts = {key: v.verdict for key, v in built.claims.items()}
+    return SweepResults(table2=rows, verdicts=verdicts, note=note(built))
 
 
 def build(sweep_dir: Path, out: Path, metrics_cfg, report_cfg) -> Report:

@@ -4,6 +4,7 @@ jobs are done, builds the report across them (:mod:`ffrepro.report`) into it."""
 from __future__ import annotations
 
 import sys
+import time
 import traceback
 from pathlib import Path
 from typing import Any
@@ -13,9 +14,10 @@ from hydra.core.utils import JobReturn, JobStatus
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
-from ffrepro import tracking, workers
+from ffrepro import workers
 from ffrepro.config import ConfigError, check_paths, inside
 from ffrepro.store import CannotWrite, write_text
+from ffrepro.tracking import provenance, records, runs
 
 
 def _hydra_config(config: DictConfig) -> None:
@@ -40,9 +42,8 @@ def build_and_log(config: DictConfig, sweep_dir: Path, run_id: str) -> Path:
 
     out = report_dir(config, sweep_dir)
     built = report.build(sweep_dir, out, config.metrics, config.report)
-    tracking.log(run_id, tracking.Logged(artifacts=[(path, "report") for path in built.files]))
-    verdicts = {key: v.verdict for key, v in built.claims.items()}
-    tracking.log_sweep(run_id, built.table2, verdicts, report.note(built))
+    runs.log(run_id, records.Logged(artifacts=[(path, "report") for path in built.files]))
+    runs.log_sweep(run_id, report.results(built))
     return out
 
 
@@ -66,13 +67,13 @@ def find_sweep(config: DictConfig) -> tuple[Path, str | None]:
     folder."""
     wanted = str(config.report.sweep)
     if Path(wanted).is_dir():
-        return Path(wanted), tracking.parent_run_id(wanted)
+        return Path(wanted), runs.parent_run_id(wanted)
     if wanted == "latest":
-        found = tracking.latest_sweep(config.tracking.experiment)
+        found = runs.latest_sweep(config.tracking.experiment)
         if found is None:
             raise FileNotFoundError("no finished sweep in MLflow yet: run a multirun (-m) first")
         return Path(found[0]), found[1]
-    sweep_dir = tracking.sweep_of_run(wanted)
+    sweep_dir = runs.sweep_of_run(wanted)
     if sweep_dir is None:
         raise FileNotFoundError(
             f"report.sweep={wanted!r}: not a sweep folder nor an MLflow run id of a sweep"
@@ -82,7 +83,7 @@ def find_sweep(config: DictConfig) -> tuple[Path, str | None]:
 
 def report_on_demand(config: DictConfig) -> Path:
     """``stage=report``: build (again) the report of a finished sweep."""
-    tracking.setup(config.tracking)
+    runs.setup(config.tracking)
     sweep_dir, run_id = find_sweep(config)
     if (sweep_dir / STUDY_PLAN).exists():  # many maps: one sweep's report would pool them
         raise FileNotFoundError(
@@ -109,45 +110,43 @@ class SweepCallback(Callback):
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
         try:  # a stalled or foreign server: one line at once, before the fork server's imports
-            tracking.check_reachable(tracking.USER_URI or "")
-        except tracking.TrackingError as err:
+            runs.check_reachable(runs.USER_URI or "")
+        except runs.TrackingError as err:
             print(f"ffrepro: {err}", file=sys.stderr)
             sys.exit(1)
         workers.start_early(config)  # (it imports while this process opens the parent run)
         _hydra_config(config)
         try:  # Hydra turns a callback's exception into a warning and launches the jobs anyway
-            experiment_id = tracking.setup(config.tracking)
+            experiment_id = runs.setup(config.tracking)
             check_paths(config, report=True)
             subdir = OmegaConf.to_container(config.hydra.sweep, resolve=False)["subdir"]
             inside(config.hydra.sweep.dir, str(subdir), "hydra.sweep.subdir")
-        except (ConfigError, tracking.TrackingError) as err:
+        except (ConfigError, runs.TrackingError) as err:
             print(f"ffrepro: {err}", file=sys.stderr)
             sys.exit(2 if isinstance(err, ConfigError) else 1)
         sweep_dir = Path(config.hydra.sweep.dir)
         sweep_dir.mkdir(parents=True, exist_ok=True)
         overrides = " ".join(config.hydra.overrides.task) or "(none)"
-        commit = tracking.git_commit()
-        run_id = tracking.start_sweep(
-            experiment_id, f"sweep {overrides} ({'_'.join(sweep_dir.parts[-2:])})",
-            {"sweep_dir": str(sweep_dir.resolve()), "overrides": overrides,
-             "git_commit": commit, tracking.GIT_COMMIT: commit.removesuffix("-dirty"),
-             "kind": "sweep"},
-            tracking.swept_params(config.hydra.overrides.task, config.hydra.sweeper.params),
+        params = records.sweep_params(config)
+        tags = {"sweep_dir": str(sweep_dir.resolve()), "overrides": overrides, "kind": "sweep"}
+        run_id = runs.start_sweep(
+            experiment_id, records.sweep_name(params, time.time()),
+            tags | records.provenance_tags(provenance.git_commit()), params,
         )  # fmt: skip
-        write_text(sweep_dir / tracking.PARENT_FILE, run_id)
+        write_text(sweep_dir / runs.PARENT_FILE, run_id)
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         _hydra_config(config)
         sweep_dir = Path(config.hydra.sweep.dir)
-        run_id = tracking.parent_run_id(sweep_dir)
+        run_id = runs.parent_run_id(sweep_dir)
         if run_id is None:
             return
-        tracking.setup(config.tracking)
+        runs.setup(config.tracking)
         if config.stage in ("all", "metrics", "figures") and any(sweep_dir.glob("*/curves.npz")):
             try:
                 out = self.build_report(config, sweep_dir, run_id)
             except Exception as err:  # Hydra would turn it into a warning and exit 0
-                tracking.end_run(run_id, tracking.FAILED)
+                runs.end_run(run_id, runs.FAILED)
                 if not isinstance(err, CannotWrite | ConfigError):  # (their line says it all)
                     traceback.print_exc()
                 why = str(err) if isinstance(err, CannotWrite | ConfigError) else repr(err)
@@ -155,7 +154,7 @@ class SweepCallback(Callback):
                       "ended FAILED", file=sys.stderr)  # fmt: skip
                 sys.exit(1)
             print(f"sweep: report in {out}")
-        tracking.end_run(run_id, tracking.FINISHED)
+        runs.end_run(run_id, runs.FINISHED)
         print(f"sweep: MLflow parent run {run_id}")
 
     def on_job_end(self, config: DictConfig, job_return: JobReturn, **kwargs: Any) -> None:
@@ -167,11 +166,11 @@ class SweepCallback(Callback):
 
 def fail_sweep(sweep_dir: str | Path, tracking_cfg: DictConfig) -> None:
     """End the sweep's parent run FAILED."""
-    run_id = tracking.parent_run_id(sweep_dir)
+    run_id = runs.parent_run_id(sweep_dir)
     if run_id is None:
         return
     try:
-        tracking.setup(tracking_cfg)
-    except tracking.TrackingError:
+        runs.setup(tracking_cfg)
+    except runs.TrackingError:
         return  # the store is what failed: the run is marked KILLED once it is back
-    tracking.end_run(run_id, tracking.FAILED)
+    runs.end_run(run_id, runs.FAILED)

@@ -5,6 +5,7 @@ import signal
 
 signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
 
-from ffrepro import pipeline, plots, tracking  # noqa: E402, F401
+from ffrepro import pipeline, plots  # noqa: E402, F401
+from ffrepro.tracking import runs  # noqa: E402
 
-tracking.import_client()
+runs.import_client()

@@ -29,8 +29,8 @@ class CalibrationCallback(SweepCallback):
         super().on_multirun_start(config, **kwargs)
 
     def build_report(self, config: DictConfig, sweep_dir: Path, run_id: str) -> Path:
-        from ffrepro import tracking
         from ffrepro.calibration import report
+        from ffrepro.tracking import records, runs
         from ffrepro.calibration.search import OUTCOME
 
         outcome = sweep_dir / OUTCOME
@@ -38,5 +38,5 @@ class CalibrationCallback(SweepCallback):
             raise FileNotFoundError(f"{outcome}: the search did not finish; run it again")
         out = report_dir(config, sweep_dir)
         files = report.build(outcome, out, config)
-        tracking.log(run_id, tracking.Logged(artifacts=[(path, "report") for path in files]))
+        runs.log(run_id, records.Logged(artifacts=[(path, "report") for path in files]))
         return out

@@ -246,9 +246,9 @@ def figure(out: Path, outcome: dict) -> Path:
 
 
 def build(outcome_path: Path, out: Path, config: DictConfig) -> list[Path]:
-    from ffrepro import tracking
+    from ffrepro.tracking import provenance
 
-    commit = tracking.git_commit()  # (before this report's own files make the tree dirty)
+    commit = provenance.git_commit()  # (before this report's own files make the tree dirty)
     outcome = json.loads(Path(outcome_path).read_text())
     out.mkdir(parents=True, exist_ok=True)
     complete = [t for t in outcome["trials"] if t["state"] == "COMPLETE"]

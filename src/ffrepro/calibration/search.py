@@ -284,14 +284,14 @@ class Search:
         """``(experiment id, the sweep's parent run id)``, looked up once (None: no parent run,
         as when the sweep callback is not ffrepro's)."""
         if self.parent is False:
-            from ffrepro import tracking
+            from ffrepro.tracking import runs
 
-            run_id = tracking.parent_run_id(self.sweep_dir)
-            self.parent = None if run_id is None else (tracking.setup(self.config.tracking), run_id)
+            run_id = runs.parent_run_id(self.sweep_dir)
+            self.parent = None if run_id is None else (runs.setup(self.config.tracking), run_id)
         return self.parent
 
     def log_trial(self, number: int, params: dict, result: dict) -> None:
-        from ffrepro import tracking
+        from ffrepro.tracking import records, runs
 
         found = self._parent()
         if found is None:
@@ -300,27 +300,27 @@ class Search:
         metrics |= {f"log_ratio/{k}": v for k, v in result["log_ratios"].items()}
         tags = {"kind": "calibration_trial", "trial": str(number)}
         tags |= {f"claim/{k}": v for k, v in result["verdicts"].items()}
-        logged = tracking.Logged(params={k: str(v) for k, v in params.items()}, metrics=metrics)
-        run_id = tracking.finished_run(found[0], f"trial {number}", found[1], logged, tags)
+        logged = records.Logged(params={k: str(v) for k, v in params.items()}, metrics=metrics)
+        run_id = runs.finished_run(found[0], f"trial {number}", found[1], logged, tags)
         self.trial_runs[number] = run_id
 
     def log_best(self, study) -> None:
-        from ffrepro import tracking
+        from ffrepro.tracking import records, runs
 
         found = self._parent()
         if found is None:
             return
         best = study.best_trial
         series = {"best_distance": ([len(study.trials) - 1], [best.value])}
-        tracking.log(found[1], tracking.Logged(series=series))
-        tracking.set_tags(found[1], {"best/trial": best.number, "best/distance": best.value}
-                          | {f"best/{k}": v for k, v in best.params.items()})  # fmt: skip
+        tags = {"best/trial": best.number, "best/distance": best.value}
+        tags |= {f"best/{k}": v for k, v in best.params.items()}
+        runs.log(found[1], records.Logged(series=series, tags=tags))
 
     def tag_best(self, number: int) -> None:
-        from ffrepro import tracking
+        from ffrepro.tracking import records, runs
 
         if number in self.trial_runs:
-            tracking.set_tags(self.trial_runs[number], {"best": "true"})
+            runs.log(self.trial_runs[number], records.Logged(tags={"best": "true"}))
 
     # --- the whole search ---
 

@@ -65,18 +65,25 @@ class StudyCallback(SweepCallback):
 
     def build_report(self, config: DictConfig, sweep_dir: Path, run_id: str) -> Path:
         """The study's report (:mod:`ffrepro.robustness.report`), attached to the parent run,
-        with each claim's count at the defaults as its tag ``claim/<id>`` and description."""
-        from ffrepro import tracking
+        with each claim's counts of maps at the defaults as metrics ``claim/<id>/<count>``, its
+        sentence as the tag ``claim/<id>`` and the description."""
         from ffrepro.robustness import report
+        from ffrepro.tracking import records, runs
 
         out = report_dir(config, sweep_dir)
         files, rows = report.build(sweep_dir, out, config)
-        tracking.log(run_id, tracking.Logged(artifacts=[(path, "report") for path in files]))
+        runs.log(run_id, records.Logged(artifacts=[(path, "report") for path in files]))
         confidence = float(config.metrics.confidence)
-        counts = {r["claim"]: report.count(r, confidence, long=True)
-                  for r in rows if r["factor"] == report.DEFAULTS}  # fmt: skip
+        counts = [
+            records.ClaimCount(
+                claim=r["claim"], maps=r["n_maps"], agree=r["n_agree"], partly=r["n_partly"],
+                disagree=r["n_disagree"], not_measurable=r["n_not_measurable"],
+                sentence=report.count(r, confidence, long=True),
+            )
+            for r in rows if r["factor"] == report.DEFAULTS
+        ]  # fmt: skip
         note = "Robustness study, at the defaults:\n\n" + "\n".join(
-            f"- {claim}: {count}" for claim, count in counts.items()
+            f"- {c.claim}: {c.sentence}" for c in counts
         )
-        tracking.log_sweep(run_id, [], counts, note)
+        runs.log(run_id, records.study_results(counts, note))
         return out

@@ -246,12 +246,12 @@ def write_readme(out: Path, info: dict) -> Path:
 def build(sweep_dir: Path, out: Path, config: DictConfig) -> tuple[list[Path], list[dict]]:
     """Every file of the study's report for the sweep in ``sweep_dir``, written into ``out``, and
     the rows of ``claims.csv``."""
-    from ffrepro import tracking
+    from ffrepro.tracking import provenance
     from ffrepro.claims import CLAIMS
     from ffrepro.results import load_jobs
     from ffrepro.tables import write_csv
 
-    commit = tracking.git_commit()  # (before this report's own files make the tree dirty)
+    commit = provenance.git_commit()  # (before this report's own files make the tree dirty)
     out.mkdir(parents=True, exist_ok=True)
     study = config.study
     jobs = load_jobs(sweep_dir)

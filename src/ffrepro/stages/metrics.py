@@ -3,6 +3,7 @@ unsafe state comes from."""
 
 from __future__ import annotations
 
+from dataclasses import fields
 from pathlib import Path
 from typing import NamedTuple
 
@@ -13,7 +14,7 @@ from ffrepro.agents.attribution import COUNT_NAMES, GUARDS, SOURCES, decode
 from ffrepro.context import JobContext
 from ffrepro.drivers.runtime import RuntimeResult
 from ffrepro.envs.lake import GOAL, HOLE
-from ffrepro.tracking import Logged
+from ffrepro.tracking.records import Curves, Headline, Logged, job_results
 
 #: Columns of ``unsafe_states`` (one row per unsafe state; written as unsafe_states.csv).
 UNSAFE_FIELDS = (
@@ -102,17 +103,6 @@ def run(job: JobContext, result: RuntimeResult) -> JobMetrics:
     return out
 
 
-#: The per-episode curves logged as MLflow series (for the charts; every curve is in
-#: episodes_mean.csv).
-SERIES = ("reward_mean", "reward_eq13", "unsafe_count", "shield_blocks", "ff_blocks")
-#: Per variant, the headline numbers (the rest, intervals and per-period convergence included, is
-#: in the run's summary.json); a summary named like a series (the job's total blocks) is logged as
-#: ``<name>_total``.
-HEADLINE = ("unsafe_pct_steps", "unsafe_per_1M_steps", "unsafe_total", "goal_rate",
-            "converged_share_slippery", "shield_blocks", "ff_blocks",
-            "retrainings_mean", *COUNT_NAMES)  # fmt: skip  (COUNT_NAMES: unsafe_<source>_<guard>)
-
-
 def binned(
     values: np.ndarray, periods: list[tuple[int, int]], per_point: int
 ) -> tuple[list[int], list[float]]:
@@ -133,24 +123,27 @@ def binned(
 
 def to_log(job: JobContext, metrics: JobMetrics) -> Logged:
     """What the metrics stage logs: per variant the headline numbers and the per-episode series
-    (``step`` = the first episode of each bin of ``tracking.episodes_per_point``), and as a file
-    the per-episode table (episodes_mean.csv, every curve at every episode), written to the job's
-    folder."""
-    scalars = {
-        f"{name}/{key}{'_total' if key in SERIES else ''}": float(summary[key])
-        for name, summary in metrics.variants.items()
-        for key in HEADLINE
+    (in bins of ``tracking.episodes_per_point`` episodes), and as a file the per-episode table
+    (episodes_mean.csv, every curve at every episode), written to the job's folder."""
+    headlines = {
+        name: Headline(**{k: s[k] for k in HEADLINE}, unsafe_by_cause={k: s[k] for k in COUNT_NAMES})
+        for name, s in metrics.variants.items()
     }
     per_point = job.cfg.tracking.episodes_per_point
-    series = {
-        f"{name}/{metric}": binned(values, job.schedule.periods, per_point)
-        for name, curves in metrics.curves.items()
-        for metric, values in curves.items()
-        if metric in SERIES
+    curves = {
+        name: Curves(**{k: binned(c[k], job.schedule.periods, per_point) for k in SERIES})
+        for name, c in metrics.curves.items()
     }
     table = job.out_dir / "episodes_mean.csv"
     write_episode_table(metrics, table)
-    return Logged(metrics=scalars, series=series, artifacts=[(table, None)])
+    logged = job_results(headlines, curves)
+    logged.artifacts.append((table, None))
+    return logged
+
+
+#: The fields of :class:`Headline` and :class:`Curves`, taken from a summary and the curves.
+HEADLINE = [f.name for f in fields(Headline) if f.name != "unsafe_by_cause"]
+SERIES = [f.name for f in fields(Curves)]
 
 
 def write_episode_table(metrics: JobMetrics, path: Path) -> None:

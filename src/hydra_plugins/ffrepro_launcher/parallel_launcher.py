@@ -8,7 +8,7 @@ outlive a killed sweep). Here the sweep's main process owns its workers:
 - SIGINT or SIGTERM to the main process (or to a worker: Ctrl-C reaches them all) stops every
   worker with the same signal; each ends its job's MLflow run KILLED without a word, and the main
   process prints the one line that names every run it ended, the sweep's parent run included,
-  and exits with 128 + the signal (:func:`ffrepro.tracking.stop_on_signals`).
+  and exits with 128 + the signal (:func:`ffrepro.tracking.interrupts.stop_on_signals`).
 - A worker dies with the main process (``PR_SET_PDEATHSIG`` when it is its child, else a thread
   that watches it: :func:`_die_with_main`), so a SIGKILL leaves no job computing; the runs it
   leaves RUNNING are marked KILLED the next time ffrepro uses the store, as a single process's
@@ -168,7 +168,7 @@ class _Pool:
                     worker.job = None
                     code = value if isinstance(value, int) else 1
                     if code - 128 in (int(s) for s in STOP_SIGNALS):
-                        from ffrepro.tracking import Stopped
+                        from ffrepro.tracking.interrupts import Stopped
 
                         raise Stopped(code - 128)
                     sys.exit(code)
@@ -202,7 +202,7 @@ class _Pool:
         print(f"ffrepro: job {idx} ({' '.join(filter_overrides(overrides))}) failed: its worker "
               f"process {worker.process.pid} died ({how})", file=sys.stderr, flush=True)
         fail_sweep(self.config.hydra.sweep.dir, self.config.tracking)  # (its store use marks
-        # the worker's runs KILLED, one line each: tracking.reap_dead_runs)
+        # the worker's runs KILLED, one line each: tracking.reaping.reap_dead_runs)
 
     def stop(self, signum: int) -> None:
         """Stop every worker with ``signum``; wait for them to end their runs (killed after
@@ -242,10 +242,11 @@ class _Pool:
 
 def _note_killed_runs(config: DictConfig) -> None:
     """The sweep's job runs that its workers ended KILLED, and any they left RUNNING, into the
-    one line of the interrupt (:func:`ffrepro.tracking.note_killed_job_runs`)."""
-    from ffrepro import tracking
+    one line of the interrupt (:func:`ffrepro.tracking.reaping.note_killed_job_runs`)."""
+    from ffrepro.tracking import reaping, runs
 
-    tracking.note_killed_job_runs(config.hydra.sweep.dir, config.tracking.experiment)
+    parent = runs.parent_run_id(config.hydra.sweep.dir)
+    reaping.note_killed_job_runs(runs.mlflow_client(), parent, config.tracking.experiment)
 
 
 def _die_with_main(main: int) -> None:
@@ -296,12 +297,12 @@ def _work(conn, context: bytes, main: int, part: str | None) -> None:
     """A worker: compile ``part`` (:mod:`ffrepro.warmup`), then run the jobs it is sent, one at a
     time, until it is sent None."""
     _die_with_main(main)
-    from ffrepro import tracking
+    from ffrepro.tracking import interrupts
 
-    tracking.quiet_stops()  # the main process prints the line of an interrupt
+    interrupts.quiet_stops()  # the main process prints the line of an interrupt
     code = 0
     try:
-        with tracking.stop_on_signals():
+        with interrupts.stop_on_signals():
             signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
             if part:
                 from ffrepro import warmup

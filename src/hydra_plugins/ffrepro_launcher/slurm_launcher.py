@@ -4,7 +4,7 @@ launcher handles a worker that dies.
 
 A job that ends without its result (``scancel``, its time limit, a lost node) fails in one line
 that names its SLURM job, how it ended and its MLflow runs: the job's own handler ends its run
-KILLED on SLURM's SIGTERM (:func:`ffrepro.tracking.stop_on_signals`), FAILED on submitit's
+KILLED on SLURM's SIGTERM (:func:`ffrepro.tracking.interrupts.stop_on_signals`), FAILED on submitit's
 time-limit signal (SIGUSR2, ``signal_delay_s`` before the limit), and a run the job could not end
 (SIGKILL) is marked KILLED here. The sweep's parent run fails at once, the other jobs go on, and
 the sweep then exits with 1 and builds no report. (Submitit's own launcher raises at the first
@@ -62,15 +62,16 @@ class SlurmLauncher(Submitit):
             err = result._return_value  # (submitit's time-limit signal raises in the job)
             last = (str(err).strip().splitlines() or [""])[-1]
             how = f"{type(err).__name__}: {last} (SLURM job {job.job_id})"
-        from ffrepro import tracking
         from ffrepro.sweep import fail_sweep
+        from ffrepro.tracking import reaping, runs
 
         assert self.config is not None
-        runs = tracking.end_slurm_job_runs(
-            self.config.hydra.sweep.dir, self.config.tracking.experiment, job.job_id
-        )
+        ended = reaping.end_slurm_job_runs(
+            runs.mlflow_client(), runs.parent_run_id(self.config.hydra.sweep.dir),
+            self.config.tracking.experiment, job.job_id,
+        )  # fmt: skip
         print(f"ffrepro: job {idx} ({' '.join(filter_overrides(overrides))}) failed: {how}"
-              f"{'; ' + ', '.join(runs) if runs else ''} (log: {job.paths.stderr})",
+              f"{'; ' + ', '.join(ended) if ended else ''} (log: {job.paths.stderr})",
               file=sys.stderr, flush=True)  # fmt: skip
         fail_sweep(self.config.hydra.sweep.dir, self.config.tracking)
         return None
