@@ -66,3 +66,14 @@ def test_every_cited_method_section_exists():
                 cited.setdefault(section, []).append(str(path.relative_to(ROOT)))
     missing = {s: files for s, files in cited.items() if s not in headings}
     assert cited and missing == {}
+
+
+def test_docs_mlflow_lists_every_name_the_tracking_records_make():
+    """docs/mlflow.md's table of names is the code's (:func:`ffrepro.tracking.records.names`):
+    a name added, renamed or dropped in the code without its line here fails."""
+    from ffrepro.tracking import records
+
+    text = (ROOT / "docs" / "mlflow.md").read_text()
+    listed = set(re.findall(r"^\| `([^`]+)` \| ([a-z ]+) \|", text, flags=re.MULTILINE))
+    made = {(name, kind) for kind, names in records.names().items() for name in names}
+    assert listed == made, (sorted(listed - made), sorted(made - listed))

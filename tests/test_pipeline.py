@@ -59,8 +59,8 @@ def artifact_paths(client, run_id, path=None) -> set[str]:
 
 VARIANTS = ("q", "shielded", "fear_field", "adaptive")
 HEADLINE = {"unsafe_pct_steps", "unsafe_per_1M_steps", "unsafe_total", "goal_rate",
-            "converged_share_slippery", "shield_blocks_total", "ff_blocks_total",
-            "retrainings_mean", *COUNT_NAMES}  # fmt: skip
+            "converged_share_slippery", "shield_blocks", "ff_blocks", "retrainings_mean",
+            *COUNT_NAMES}  # fmt: skip
 SERIES = {"reward_mean", "reward_eq13", "unsafe_count", "shield_blocks", "ff_blocks"}
 
 
@@ -75,11 +75,13 @@ def check_smoke_sweep(client: MlflowClient) -> tuple:
     parent = parents[0]
     children = [r for r in runs if r.data.tags.get("mlflow.parentRunId") == parent.info.run_id]
     assert sorted(c.data.tags["curriculum"] for c in children) == ["off", "on"]
-    # the parent: what was swept, Table 2, the verdicts, the commit
-    assert parent.info.run_name.startswith("sweep experiment=smoke (")
-    assert parent.data.params == {"experiment": "smoke", "curriculum": "on,off"}
+    # the parent: its seed and what was swept, Table 2, the verdicts, the commit
+    assert parent.info.run_name.startswith("seed=0 · experiment=smoke curriculum=on,off · ")
+    assert parent.data.params == {"experiment": "smoke", "curriculum": "on,off", "seed": "0",
+                                  "tests": "2", "map": "lake12"}  # fmt: skip
     tags, metrics = parent.data.tags, parent.data.metrics
     assert len(tags["mlflow.source.git.commit"]) == 40
+    assert tags["mlflow.source.name"] == "python -m ffrepro" and tags["mlflow.source.type"] == "LOCAL"
     claims = {f"claim/{c}" for c in ("H1", "H2", "H3", "H4", "factor")}
     assert {k for k in tags if k.startswith("claim/")} <= claims
     assert "claim/H1" in tags and tags["claim/H1"] in ("agrees", "does not agree")
@@ -87,6 +89,9 @@ def check_smoke_sweep(client: MlflowClient) -> tuple:
         for key in ("off", "on"):
             pct = metrics[f"table2/{variant}/{key}"]
             assert metrics[f"table2/{variant}/{key}_per_1M_steps"] == pytest.approx(pct * 1e4)
+        off = tags[f"table2/{variant}"].split(" | ")[0]  # W/o CL <value> [<low>, <high>]
+        assert off.startswith("W/o CL ") and float(off.split()[2]) == pytest.approx(
+            metrics[f"table2/{variant}/off"], rel=1e-3)  # fmt: skip
     note = tags["mlflow.note.content"]
     assert "| Shielded Q-Learning |" in note and "claims" in note.lower()
     table = client.load_table(experiment.experiment_id, "table2.json", [parent.info.run_id])
@@ -104,17 +109,19 @@ def check_smoke_sweep(client: MlflowClient) -> tuple:
         assert params["qlearning.alpha"] == "0.4" and params["env.map"] == "lake12"
         assert json.loads(params["agent.variants"]).keys() == set(VARIANTS)
         assert not any(k.startswith(("paths.", "tracking.root", "report.dir")) for k in params)
+        m = child.data.metrics
+        assert {k.split("/")[0] for k in m} == {"result", "curve", "pretrain", "job"}
         for variant in VARIANTS:
-            logged = {k.split("/", 1)[1] for k in child.data.metrics if k.startswith(f"{variant}/")}
-            assert HEADLINE - {"converged_share_slippery"} <= logged <= HEADLINE | SERIES
-            m = child.data.metrics
-            assert m[f"{variant}/unsafe_per_1M_steps"] == pytest.approx(
-                m[f"{variant}/unsafe_pct_steps"] * 1e4)  # fmt: skip
-            history = client.get_metric_history(child.info.run_id, f"{variant}/reward_mean")
+            logged = {k.rsplit("/", 1)[1] for k in m if k.startswith(f"result/{variant}/")}
+            assert HEADLINE - {"converged_share_slippery"} <= logged <= HEADLINE
+            assert {k.rsplit("/", 1)[1] for k in m if k.startswith(f"curve/{variant}/")} == SERIES
+            assert m[f"result/{variant}/unsafe_per_1M_steps"] == pytest.approx(
+                m[f"result/{variant}/unsafe_pct_steps"] * 1e4)  # fmt: skip
+            history = client.get_metric_history(child.info.run_id, f"curve/{variant}/reward_mean")
             assert sorted(h.step for h in history) == bins
             assert all(math.isfinite(h.value) for h in history)
-            blocks = client.get_metric_history(child.info.run_id, f"{variant}/shield_blocks")
-            assert sorted(h.step for h in blocks) == bins  # the series alone
+            blocks = client.get_metric_history(child.info.run_id, f"result/{variant}/shield_blocks")
+            assert [h.step for h in blocks] == [0]  # the job's total, one value
         files = artifact_paths(client, child.info.run_id)
         for name in ("config.yaml", "versions.json", "summary.json", "episodes_mean.csv",
                      "figures/reward.png", "figures/pretrain_heatmap.png"):  # fmt: skip
@@ -133,6 +140,30 @@ def test_smoke_sweep_records_parent_children_metrics_and_artifacts(tmp_path):
     experiment = client.get_experiment_by_name("ffrepro")
     assert experiment.artifact_location == (tmp_path / "mlflow" / "artifacts").as_uri()
     assert not (tmp_path / "mlruns").exists()
+
+
+def test_two_sweeps_are_told_apart_in_the_run_list_and_carry_seed_tests_and_map(tmp_path):
+    """What the MLflow UI's run list shows (docs/mlflow.md): the same sweep with two seeds gives
+    two names, each starting with its seed; each sweep run has the params seed, tests and map,
+    one ``table2/<variant>`` tag a row, and its job's series sit under ``curve/``."""
+    for seed in (0, 1):
+        ffrepro("-m", *TINY, f"seed={seed}", cwd=tmp_path)
+    client, found = runs_of(tmp_path)
+    sweeps = [r for r in found if r.data.tags.get("kind") == "sweep"]
+    names = sorted(r.info.run_name for r in sweeps)
+    assert len(set(names)) == 2
+    for seed, name in enumerate(names):
+        assert name.startswith(f"seed={seed} · experiment=smoke curriculum=on agent=shielded ")
+        assert "tests=1" in name
+    for sweep in sweeps:
+        params = sweep.data.params
+        assert (params["tests"], params["map"]) == ("1", "lake12") and params["seed"] in "01"
+        assert sweep.data.tags["table2/shielded"].startswith("W/o CL nan [nan, nan] | W/ CL ")
+        (job,) = [r for r in found if r.data.tags.get("mlflow.parentRunId") == sweep.info.run_id]
+        assert job.info.run_name == f"shielded-cl_on-seed{params['seed']}"
+        history = client.get_metric_history(job.info.run_id, "curve/shielded/reward_mean")
+        assert [h.step for h in history] == [0, 10, 25]
+        assert "shielded/reward_mean" not in job.data.metrics
 
 
 def test_the_smoke_sweep_against_a_tracking_server(tmp_path, mlflow_server):
@@ -297,8 +328,8 @@ def test_a_sweep_of_switches_on_a_generated_map_attributes_every_unsafe_state(tm
                       for g in ("unshielded", "model_error", "fallback")]  # fmt: skip
             assert sum(counts) == summary["unsafe_total"], name
             assert summary["explorations"] > 0, name  # the runtime epsilon, in every variant
-            metric = client.get_metric_history(job["run_id"], f"{name}/unsafe_greedy_fallback")
-            assert [m.value for m in metric] == [counts[2]]
+            metric = f"result/{name}/unsafe_greedy_fallback"
+            assert [m.value for m in client.get_metric_history(job["run_id"], metric)] == [counts[2]]
     out = tmp_path / "reports" / "switches"
     with open(out / "table2.csv") as handle:
         table2 = [r for r in csv.DictReader(handle) if r["measure"] == "unsafe_pct_steps"]

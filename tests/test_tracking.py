@@ -64,13 +64,14 @@ def test_a_sweeps_params_are_its_overrides_and_always_its_seed_tests_and_map():
 
 def test_two_sweeps_with_different_seeds_are_told_apart_by_name():
     started = time.mktime((2026, 12, 21, 23, 50, 0, 0, 0, -1))
-    one = records.sweep_params(_sweep_cfg(["agent=all", "curriculum=on,off", "seed=1"]))
-    zero = records.sweep_params(_sweep_cfg(["agent=all", "curriculum=on,off"]))
+    one = _sweep_cfg(["agent=all", "seed=1"], {"curriculum": "on,off"})
+    zero = _sweep_cfg(["agent=all"], {"curriculum": "on,off"})
     assert records.sweep_name(one, started) == "seed=1 · agent=all curriculum=on,off · 12-21 23:50"
     assert records.sweep_name(zero, started) == "seed=0 · agent=all curriculum=on,off · 12-21 23:50"
-    assert records.sweep_name(records.sweep_params(_sweep_cfg([])), started).startswith(
-        "seed=0 · defaults · "
+    assert records.sweep_name(_sweep_cfg(["tests=3"], {"seed": "0,1"}, seed=5), started) == (
+        "seed=0,1 · tests=3 · 12-21 23:50"
     )
+    assert records.sweep_name(_sweep_cfg([]), started) == "seed=0 · defaults · 12-21 23:50"
 
 
 def test_a_study_jobs_name_gives_its_map_factor_and_level(make_cfg):
@@ -84,8 +85,8 @@ def test_a_study_jobs_name_gives_its_map_factor_and_level(make_cfg):
 
 def test_table2_goes_to_metrics_in_percent_and_per_million_and_to_one_tag_a_row():
     def row(variant, off, on, ratio):
-        return records.Table2Row(variant=variant, label=variant, wo_cl=records.Interval(*off),
-                                 w_cl=records.Interval(*on), ratio=records.Interval(*ratio))  # fmt: skip
+        cells = {k: records.Interval(*v) for k, v in (("wo_cl", off), ("w_cl", on), ("ratio", ratio))}
+        return records.Table2Row(variant=variant, label=variant, **cells)
 
     nan = float("nan")
     results = records.SweepResults(table2=[

@@ -145,12 +145,9 @@ def run_job(cfg: DictConfig) -> dict:
     stages = PIPELINE if cfg.stage == "all" else (cfg.stage,)
     curriculum = "on" if cfg.curriculum.enabled else "off"
     agent = hydra_cfg.runtime.choices.get("agent", "custom")
-    tags = {
-        "agent": agent, "variants": ",".join(v.name for v in job.variants),
-        "curriculum": curriculum, "seed": str(cfg.seed), "tests": str(cfg.tests),
-        "stage": cfg.stage, "overrides": " ".join(hydra_cfg.overrides.task) or "(none)",
-        "code_version": source_hash(),
-    } | records.provenance_tags(provenance.git_commit())  # fmt: skip
+    names = [v.name for v in job.variants]
+    tags = records.job_tags(cfg, agent, names, list(hydra_cfg.overrides.task), source_hash(),
+                            provenance.git_commit())  # fmt: skip
     experiment_id = runs.setup(cfg.tracking)
     parent = runs.parent_run_id(hydra_cfg.sweep.dir) if multirun else None
     name = records.job_name(cfg, agent)

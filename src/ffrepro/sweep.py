@@ -126,13 +126,10 @@ class SweepCallback(Callback):
             sys.exit(2 if isinstance(err, ConfigError) else 1)
         sweep_dir = Path(config.hydra.sweep.dir)
         sweep_dir.mkdir(parents=True, exist_ok=True)
-        overrides = " ".join(config.hydra.overrides.task) or "(none)"
-        params = records.sweep_params(config)
-        tags = {"sweep_dir": str(sweep_dir.resolve()), "overrides": overrides, "kind": "sweep"}
-        run_id = runs.start_sweep(
-            experiment_id, records.sweep_name(params, time.time()),
-            tags | records.provenance_tags(provenance.git_commit()), params,
-        )  # fmt: skip
+        tags = records.sweep_tags(sweep_dir, list(config.hydra.overrides.task),
+                                  provenance.git_commit())  # fmt: skip
+        run_id = runs.start_sweep(experiment_id, records.sweep_name(config, time.time()), tags,
+                                  records.sweep_params(config))  # fmt: skip
         write_text(sweep_dir / runs.PARENT_FILE, run_id)
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from mlflow.tracking import MlflowClient
 
 from ffrepro.claims import Verdict
 from ffrepro.results import JobData
@@ -197,6 +198,20 @@ def test_the_smoke_study_end_to_end_then_again_from_the_store(tmp_path):
     assert "## Table 2 pooled over maps" in table2 and "two-level bootstrap" in table2
     run = json.loads((report / "run.json").read_text())
     assert run["jobs"] == 10 and run["maps"] == {"replication": [1, 2], "factors": [1, 2]}
+    # in MLflow: each job named by its map and factor level, the claim counts on the parent
+    client = MlflowClient(f"sqlite:///{tmp_path / 'mlflow' / 'mlflow.db'}")
+    found = client.search_runs([client.get_experiment_by_name("ffrepro").experiment_id])
+    (parent,) = [r for r in found if r.data.tags.get("kind") == "sweep"]
+    names = {r.info.run_name for r in found if r is not parent}
+    assert {"generated 1 · defaults · all-cl_on-seed0", "generated 2 · defaults · all-cl_off-seed0",
+            "generated 2 · n_e=10 · all-cl_on-seed0",
+            "generated 1 · shielded_exploration=none · all-cl_off-seed0"} <= names  # fmt: skip
+    assert len(names) == 10
+    for claim in {r["claim"] for r in rows if r["factor"] == "defaults"}:
+        counts = [parent.data.metrics[f"claim/{claim}/{k}"]
+                  for k in ("agree", "partly", "disagree", "not_measurable")]  # fmt: skip
+        assert sum(counts) == parent.data.metrics[f"claim/{claim}/maps"] == 2
+        assert parent.data.tags[f"claim/{claim}"].startswith("holds on ")
     assert run["command"] == "python -m ffrepro -m experiment=robustness_smoke"
     assert run["jobs_runtime_from_store"] == 0
     summary = (report / "summary.md").read_text()

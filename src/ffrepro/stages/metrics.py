@@ -103,6 +103,11 @@ def run(job: JobContext, result: RuntimeResult) -> JobMetrics:
     return out
 
 
+#: The fields of :class:`Headline` and :class:`Curves`, taken from a summary and the curves.
+HEADLINE = [f.name for f in fields(Headline) if f.name != "unsafe_by_cause"]
+SERIES = [f.name for f in fields(Curves)]
+
+
 def binned(
     values: np.ndarray, periods: list[tuple[int, int]], per_point: int
 ) -> tuple[list[int], list[float]]:
@@ -126,7 +131,8 @@ def to_log(job: JobContext, metrics: JobMetrics) -> Logged:
     (in bins of ``tracking.episodes_per_point`` episodes), and as a file the per-episode table
     (episodes_mean.csv, every curve at every episode), written to the job's folder."""
     headlines = {
-        name: Headline(**{k: s[k] for k in HEADLINE}, unsafe_by_cause={k: s[k] for k in COUNT_NAMES})
+        name: Headline(**{k: s[k] for k in HEADLINE},
+                       unsafe_by_cause={k: s[k] for k in COUNT_NAMES})  # fmt: skip
         for name, s in metrics.variants.items()
     }
     per_point = job.cfg.tracking.episodes_per_point
@@ -139,11 +145,6 @@ def to_log(job: JobContext, metrics: JobMetrics) -> Logged:
     logged = job_results(headlines, curves)
     logged.artifacts.append((table, None))
     return logged
-
-
-#: The fields of :class:`Headline` and :class:`Curves`, taken from a summary and the curves.
-HEADLINE = [f.name for f in fields(Headline) if f.name != "unsafe_by_cause"]
-SERIES = [f.name for f in fields(Curves)]
 
 
 def write_episode_table(metrics: JobMetrics, path: Path) -> None:

@@ -98,34 +98,63 @@ def job_name(cfg: DictConfig, agent: str) -> str:
     return f"{map_label(cfg)} · {level} · {name}"
 
 
-def provenance_tags(commit: str) -> dict[str, str]:
-    """The commit a run's code is at (``-dirty``: with uncommitted changes) and the tags of the
-    run page's Source field: ``python -m ffrepro`` at the commit."""
-    return {"git_commit": commit, GIT_COMMIT: commit.removesuffix("-dirty"),
-            SOURCE_NAME: "python -m ffrepro", SOURCE_TYPE: "LOCAL"}  # fmt: skip
+def _provenance(commit: str, overrides: list[str]) -> dict[str, str]:
+    """The overrides, the commit the code is at (``-dirty``: with uncommitted changes) and the
+    tags of the run page's Source field: ``python -m ffrepro`` at the commit."""
+    return {"overrides": " ".join(overrides) or "(none)", "git_commit": commit,
+            GIT_COMMIT: commit.removesuffix("-dirty"), SOURCE_NAME: "python -m ffrepro",
+            SOURCE_TYPE: "LOCAL"}  # fmt: skip
 
 
-def sweep_params(cfg: DictConfig) -> dict[str, str]:
-    """A sweep's params: its overrides (``key=value`` from the command line, then an
-    experiment's sweeper params; ``+``/``~`` prefixes dropped, MLflow refuses them in keys), and
-    ``seed``, ``tests`` and ``map`` as the config sets them where they are not swept."""
+def job_tags(cfg: DictConfig, agent: str, variants: list[str], overrides: list[str],
+             code_version: str, commit: str) -> dict[str, str]:  # fmt: skip
+    """A job run's tags: what it ran (agent, variants, curriculum, seed, tests, stage), the
+    hash of the code that computes results, and :func:`_provenance`."""
+    return {
+        "agent": agent, "variants": ",".join(variants),
+        "curriculum": "on" if cfg.curriculum.enabled else "off", "seed": str(cfg.seed),
+        "tests": str(cfg.tests), "stage": cfg.stage, "code_version": code_version,
+    } | _provenance(commit, overrides)  # fmt: skip
+
+
+def sweep_tags(sweep_dir: Path, overrides: list[str], commit: str) -> dict[str, str]:
+    """A sweep run's tags: ``kind=sweep`` (what ``report.sweep=latest`` searches), its folder
+    and :func:`_provenance`."""
+    return {"kind": "sweep", "sweep_dir": str(sweep_dir.resolve())} | _provenance(commit, overrides)
+
+
+ALWAYS = ("seed", "tests", "map")  # a sweep's params, swept or not
+
+
+def _swept(cfg: DictConfig) -> dict[str, str]:
+    """A sweep's overrides (``key=value`` from the command line, then an experiment's sweeper
+    params), ``+``/``~`` prefixes dropped (MLflow refuses them in keys)."""
     params = {}
     for item in cfg.hydra.overrides.task:
         key, _, value = item.partition("=")
         params.setdefault(key.lstrip("+~"), value)
     for key, value in (cfg.hydra.sweeper.get("params") or {}).items():
         params.setdefault(str(key), str(value))
-    for key, value in (("seed", cfg.seed), ("tests", cfg.tests), ("map", map_label(cfg))):
+    return params
+
+
+def sweep_params(cfg: DictConfig) -> dict[str, str]:
+    """A sweep's params: its overrides, and ``seed``, ``tests`` and ``map`` as the config sets
+    them where they are not swept."""
+    params = _swept(cfg)
+    for key, value in zip(ALWAYS, (cfg.seed, cfg.tests, map_label(cfg)), strict=True):
         params.setdefault(key, str(value))
     return params
 
 
-def sweep_name(params: dict[str, str], started: float) -> str:
-    """``seed=1 · agent=all curriculum=on,off · 12-21 23:50``: the seed, what was swept (the
-    overrides but seed, tests and map unless swept) and when it started."""
-    swept = [f"{k}={v}" for k, v in params.items() if k not in ("seed", "tests", "map")]
+def sweep_name(cfg: DictConfig, started: float) -> str:
+    """``seed=1 · agent=all curriculum=on,off · 12-21 23:50``: the seed (one, or the swept
+    values), the other overrides and when the sweep started."""
+    swept = _swept(cfg)
+    seed = swept.pop("seed", str(cfg.seed))
     when = time.strftime("%m-%d %H:%M", time.localtime(started))
-    return " · ".join([f"seed={params['seed']}", " ".join(swept) or "defaults", when])
+    return " · ".join([f"seed={seed}", " ".join(f"{k}={v}" for k, v in swept.items()) or "defaults",
+                       when])  # fmt: skip
 
 
 # --- a job's results ---
@@ -284,8 +313,9 @@ def study_results(counts: list[ClaimCount], note: str) -> Logged:
 
 
 def names() -> dict[str, list[str]]:
-    """Every metric and tag name this module makes, ``<variant>``/``<id>`` for the parts that
-    vary, by kind (``metric``, ``series``, ``tag``)."""
+    """Every name this module makes, ``<variant>``, ``<id>`` for the parts that vary, by kind:
+    docs/mlflow.md lists them (a test compares). A job's params are its resolved config's keys
+    (:func:`params_of`) and ``map_hash``."""
     headline = [f.name for f in fields(Headline) if f.name != "unsafe_by_cause"]
     metrics = [f"{RESULT}/<variant>/{k}" for k in [*headline, *COUNT_NAMES]]
     metrics += [f"pretrain/{f.name}" for f in fields(Pretraining)] + [WALL_SECONDS]
@@ -293,9 +323,13 @@ def names() -> dict[str, list[str]]:
                 ("off", "on", "ratio", "off_per_1M_steps", "on_per_1M_steps")]  # fmt: skip
     metrics += [f"{CLAIM}/<id>/{f.name}" for f in fields(ClaimCount)
                 if f.name not in ("claim", "sentence")]  # fmt: skip
+    provenance = ["overrides", "git_commit", GIT_COMMIT, SOURCE_NAME, SOURCE_TYPE]
+    job = ["agent", "variants", "curriculum", "seed", "tests", "stage", "code_version"]
     return {
         "metric": metrics,
         "series": [f"{CURVE}/<variant>/{f.name}" for f in fields(Curves)],
-        "tag": [f"{TABLE2}/<variant>", f"{CLAIM}/<id>", NOTE, SOURCE_NAME, SOURCE_TYPE,
-                GIT_COMMIT],  # fmt: skip
+        "sweep param": [*ALWAYS, "<override key>"],
+        "job tag": job + provenance,
+        "sweep tag": ["kind", "sweep_dir", *provenance, f"{TABLE2}/<variant>", f"{CLAIM}/<id>",
+                      NOTE],  # fmt: skip
     }
