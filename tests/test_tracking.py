@@ -60,6 +60,9 @@ def test_a_sweeps_params_are_its_overrides_and_always_its_seed_tests_and_map():
     generated = {"map": "generated", "generator": {"seed": 7}}
     plain = records.sweep_params(_sweep_cfg(["curriculum=on,off"], seed=1, tests=3, env=generated))
     assert plain == {"curriculum": "on,off", "seed": "1", "tests": "3", "map": "generated 7"}
+    study = _sweep_cfg([], env=generated)
+    study.study = {"maps": [1, 2]}  # a study's maps, not the config's one
+    assert records.sweep_params(study)["map"] == "generated 1,2"
 
 
 def test_two_sweeps_with_different_seeds_are_told_apart_by_name():

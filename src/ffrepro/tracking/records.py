@@ -140,9 +140,11 @@ def _swept(cfg: DictConfig) -> dict[str, str]:
 
 def sweep_params(cfg: DictConfig) -> dict[str, str]:
     """A sweep's params: its overrides, and ``seed``, ``tests`` and ``map`` as the config sets
-    them where they are not swept."""
+    them where they are not swept (a robustness study's maps: ``generated 1,2``)."""
     params = _swept(cfg)
-    for key, value in zip(ALWAYS, (cfg.seed, cfg.tests, map_label(cfg)), strict=True):
+    study = cfg.get("study")
+    lake = f"generated {','.join(map(str, study.maps))}" if study else map_label(cfg)
+    for key, value in zip(ALWAYS, (cfg.seed, cfg.tests, lake), strict=True):
         params.setdefault(key, str(value))
     return params
 
