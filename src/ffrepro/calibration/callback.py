@@ -30,8 +30,8 @@ class CalibrationCallback(SweepCallback):
 
     def build_report(self, config: DictConfig, sweep_dir: Path, run_id: str) -> Path:
         from ffrepro.calibration import report
-        from ffrepro.tracking import records, runs
         from ffrepro.calibration.search import OUTCOME
+        from ffrepro.tracking import records, runs
 
         outcome = sweep_dir / OUTCOME
         if not outcome.exists():  # (a search that stopped before its held-out check)

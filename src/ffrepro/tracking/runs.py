@@ -34,8 +34,8 @@ from omegaconf import DictConfig
 
 from ffrepro.tracking import interrupts
 from ffrepro.tracking.interrupts import KILLED, raise_pending, release_interrupted
-from ffrepro.tracking.records import TABLE, Logged, SweepResults, sweep_results, table2_columns
 from ffrepro.tracking.reaping import process_tags, reap_dead_runs, store_lock
+from ffrepro.tracking.records import TABLE, Logged, SweepResults, sweep_results, table2_columns
 
 if TYPE_CHECKING:
     from mlflow.tracking import MlflowClient
