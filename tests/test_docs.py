@@ -344,3 +344,14 @@ def test_the_readme_shows_each_kind_of_command():
 @pytest.mark.parametrize("words", README_COMMANDS, ids=" ".join)
 def test_every_readme_command_works(words, store, monkeypatch):
     assert command_problems(list(words), store, monkeypatch) == []
+
+
+def test_docs_mlflow_lists_every_name_the_tracking_records_make():
+    """docs/mlflow.md's table of names is the code's (:func:`ffrepro.tracking.records.names`):
+    a name added, renamed or dropped in the code without its line here fails."""
+    from ffrepro.tracking import records
+
+    text = (ROOT / "docs" / "mlflow.md").read_text()
+    listed = set(re.findall(r"^\| `([^`]+)` \| ([a-z ]+) \|", text, flags=re.MULTILINE))
+    made = {(name, kind) for kind, names in records.names().items() for name in names}
+    assert listed == made, (sorted(listed - made), sorted(made - listed))
