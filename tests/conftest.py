@@ -1,3 +1,4 @@
+import dataclasses
 import os
 import signal
 import socket
@@ -13,7 +14,7 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
 from ffrepro.context import JobContext
-from ffrepro.results import JobData
+from ffrepro.report.jobs import JobData
 
 os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")  # as the CLI sets it (ffrepro.__main__)
 
@@ -78,7 +79,7 @@ def job_of(make_cfg):
     return job
 
 
-# Hand-made jobs of a sweep (ffrepro.results.JobData), for the report's bookkeeping and tables.
+# Hand-made jobs of a sweep (ffrepro.report.jobs.JobData), for the report's bookkeeping and tables.
 SWITCHES = {
     "q": {"shield": False, "fear_field": False, "adaptive_exploration": False},
     "shielded": {"shield": True, "fear_field": False, "adaptive_exploration": False},
@@ -101,7 +102,7 @@ def job(folder, variants, seed=0, curriculum="on", alpha=0.4, unsafe=None):
         for name in variants
     }}  # fmt: skip
     curves = {name: {"reward": np.zeros(3)} for name in variants}
-    return JobData(Path(folder), summary, cfg, curves, {})
+    return JobData(folder=Path(folder), summary=summary, cfg=cfg, curves=curves, pretraining={})
 
 
 PERIODS = [[0, 10], [3, 10], [2, 10], [3, 10]]  # P1 is the paper's 0 -> 3 change, P3 is not
@@ -114,12 +115,11 @@ def attributed(folder, curriculum, states, seed=0, also=("shielded",)):
     j = job(folder, names, seed=seed, curriculum=curriculum,
             unsafe={n: sum(s[0] == n for s in states) for n in names})  # fmt: skip
     j.cfg.schedule = {"periods": PERIODS}
-    j.unsafe_states = [
+    return dataclasses.replace(j, unsafe_states=[
         {"variant": v, "test": 0, "episode": 10 * p + i, "period": p, "slip": PERIODS[p][0],
          "steps_since_change": 5 * i, "source": source, "guard": guard}
         for i, (v, p, source, guard) in enumerate(states)
-    ]  # fmt: skip
-    return j
+    ])  # fmt: skip
 
 
 

@@ -4,8 +4,8 @@ import math
 
 import pytest
 
-from ffrepro import claims
-from ffrepro.tables import SweepTables
+from ffrepro.report import claims
+from ffrepro.report.tables import SweepTables
 
 
 def pretraining(cl=(1.0, 0.8), **off):

@@ -402,8 +402,8 @@ def test_a_study_grid_that_would_fail_its_jobs_is_refused_before_the_parent_run(
 
 
 def test_a_full_disk_names_the_file_and_leaves_the_old_one_whole(tmp_path):
+    from ffrepro.report.tables import write_csv
     from ffrepro.store import CannotWrite, read_npz, write_npz, write_text
-    from ffrepro.tables import write_csv
 
     with small_filesystem(tmp_path / "full", "size=64k") as disk:
         write_npz(disk / "entry.npz", {"a": np.arange(10)})

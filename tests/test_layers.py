@@ -1,8 +1,11 @@
 """The imports between ffrepro's parts point one way: rules (agents) <- compiled loops (kernels) <-
-drivers <- stages <- pipeline <- CLI, with the lake (envs) and the random numbers (rng) below them.
+drivers <- stages <- the report <- pipeline <- CLI, with the lake (envs) and the random numbers
+(rng) below them. The report sits between the stages and the pipeline: it computes a damaged job
+file or Fig. 9's trace again through the stages, and the pipeline writes each job's folder through
+it (``report.jobs``) and draws the job's PNGs with it.
 
-A part is a subpackage (``agents``, ``envs``, ...) or a top-level module (``config``, ``report``,
-...); ``ffrepro`` is the package's own ``__init__``. Every import counts, also one inside a
+A part is a subpackage (``agents``, ``envs``, ``report``, ...) or a top-level module (``config``,
+``sweep``, ...); ``ffrepro`` is the package's own ``__init__``. Every import counts, also one inside a
 function: a lazy import hides a cycle from Python, not from a reader.
 """
 
@@ -18,7 +21,7 @@ import ffrepro
 SRC = Path(ffrepro.__file__).parent
 
 # Each part may import only parts of a lower layer, never these.
-LAYERS = ["rng", "envs", "agents", "kernels", "drivers", "stages", "pipeline", "__main__"]
+LAYERS = ["rng", "envs", "agents", "kernels", "drivers", "stages", "report", "pipeline", "__main__"]
 
 
 def _part(root: Path, dotted: str) -> str | None:
@@ -137,7 +140,7 @@ def test_graph_reads_every_import_form(tmp_path):
 @pytest.mark.parametrize("check", ["cycles", "layers"])
 def test_ffrepro_imports_point_one_way(check):
     graph = import_graph(SRC)
-    assert {"agents", "kernels", "envs", "stages"} <= set(graph)  # the source was read
+    assert {"agents", "kernels", "envs", "stages", "report"} <= set(graph)  # the source was read
     if check == "cycles":
         assert cycles(graph) == [], "import cycles between ffrepro's parts"
     else:

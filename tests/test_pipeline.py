@@ -329,10 +329,10 @@ def test_stage_report_refuses_a_robustness_study(make_cfg, tmp_path):
 def test_a_free_core_imports_the_report_in_the_background(tmp_path):
     """When a worker has no job left, the parallel launcher has the main process import the
     report's modules on that core (a fresh interpreter: none of them imported before)."""
-    code = ("import sys, threading; from ffrepro import sweep; "
-            "assert 'ffrepro.report' not in sys.modules; sweep.preload_report(); "
+    code = ("import sys, threading; from ffrepro import sweep; build = 'ffrepro.report.build'; "
+            "assert build not in sys.modules; sweep.preload_report(); "
             "[t.join() for t in threading.enumerate() if t.name == 'ffrepro-preload-report']; "
-            "print('ffrepro.report' in sys.modules, 'matplotlib' in sys.modules)")  # fmt: skip
+            "print(build in sys.modules, 'matplotlib' in sys.modules)")  # fmt: skip
     out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
                          text=True, timeout=120, check=True)  # fmt: skip
     assert out.stdout.split() == ["True", "True"]

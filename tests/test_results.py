@@ -1,6 +1,6 @@
 """A sweep's jobs read back for the report: each variant's results counted once."""
 
-from ffrepro.results import counted_once
+from ffrepro.report.jobs import counted_once
 
 
 def test_a_variant_repeated_by_a_second_job_is_counted_once(sweep_job):

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from omegaconf import OmegaConf
 
-from ffrepro import tables
+from ffrepro.report import tables
 
 METRICS = OmegaConf.create({"bootstrap_resamples": 200, "confidence": 0.95, "bootstrap_seed": 0})
 

@@ -32,6 +32,24 @@ def _stop(cfg: DictConfig, code: int, message: str) -> None:
     sys.exit(code)
 
 
+def _draw_map(cfg: DictConfig) -> None:
+    """``stage=map``: draw the chosen lake as a PNG and print it as text."""
+    import numpy as np
+
+    from ffrepro.envs.maps import holes_of
+    from ffrepro.lake_map import GENERATED, lake_map
+    from ffrepro.report import plots
+
+    desc = lake_map(cfg)
+    generated = cfg.env.map == GENERATED
+    title = (f"generated, seed {cfg.env.generator.seed}" if generated
+             else Path(cfg.env.map).stem)  # fmt: skip
+    path = plots.lake(desc, title, Path(HydraConfig.get().runtime.output_dir) / "map.png")
+    print("\n".join(desc))
+    holes = np.mean(holes_of(desc))
+    print(f"{len(desc)} x {len(desc[0])} lake, {holes:.1%} holes; picture: {path}")
+
+
 @hydra.main(config_path=CONF_DIR, config_name="config", version_base="1.3")
 def _job(cfg: DictConfig) -> None:
     with tracking.stop_on_signals():  # in launcher processes too
@@ -40,14 +58,7 @@ def _job(cfg: DictConfig) -> None:
         except ConfigError as err:
             _stop(cfg, 2, f"invalid config: {err}")
         if cfg.stage == "map":
-            from ffrepro.lake_map import GENERATED, lake_map
-            from ffrepro.stages import map as map_stage
-
-            generated = cfg.env.map == GENERATED
-            title = (f"generated, seed {cfg.env.generator.seed}" if generated
-                     else Path(cfg.env.map).stem)  # fmt: skip
-            out_dir = Path(HydraConfig.get().runtime.output_dir)
-            map_stage.run(lake_map(cfg), title, out_dir)
+            _draw_map(cfg)
             return
         try:
             tracking.check_reachable(tracking.USER_URI or "")  # before the heavy imports

@@ -12,7 +12,7 @@ Measured on the shipped 100 x 100 lake with the paper's hyperparameters:
   many episodes at slip 0, then at slip 3, without retraining);
 - seconds per batched retraining round of 200 lanes (1000 samples, 100 epochs, batch 6);
 - with ``--sweep <multirun folder>`` (a finished sweep), the seconds its report takes to build
-  (:func:`ffrepro.report.build`, best of ``--repeat``, into a temporary folder) and each job's
+  (:func:`ffrepro.report.build.build`, best of ``--repeat``, into a temporary folder) and each job's
   overhead: its wall time (from the start of :func:`ffrepro.pipeline.run_job`, MLflow's setup
   included) less the compiled loops, the retraining, Fig. 8's extra pretrainings and Fig. 9's
   trace run (the job's summary.json has them all); and the seconds a fresh process takes to import
@@ -205,7 +205,7 @@ def job_overheads(sweep_dir: Path) -> dict[str, float]:
 
 def bench_sweep(sweep_dir: Path, cfg, repeat: int) -> dict[str, float]:
     """The sweep's report build (best of ``repeat``), its jobs' overheads, a job's imports."""
-    from ffrepro import report
+    from ffrepro.report import build as report
 
     out = job_overheads(sweep_dir)
     if not out:
@@ -216,7 +216,7 @@ def bench_sweep(sweep_dir: Path, cfg, repeat: int) -> dict[str, float]:
             for _ in range(repeat)
         )
     code = "import time; t = time.perf_counter(); import ffrepro.pipeline, ffrepro.sweep, "
-    code += "ffrepro.plots; ffrepro.tracking.import_client(); "
+    code += "ffrepro.report.plots; ffrepro.tracking.import_client(); "
     code += "print(time.perf_counter() - t)"
     out["job_imports_seconds"] = min(
         float(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

@@ -9,7 +9,6 @@ job's summary.json and what to log (:class:`ffrepro.tracking.Logged`); only
 
 from __future__ import annotations
 
-import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -17,20 +16,19 @@ from pathlib import Path
 
 from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from ffrepro import source_hash, tracking
 from ffrepro.context import JobContext
 from ffrepro.drivers.pretraining import Pretrained
 from ffrepro.drivers.runtime import RuntimeResult
 from ffrepro.envs.lake import GOAL
-from ffrepro.envs.maps import map_hash, map_text
+from ffrepro.envs.maps import map_hash
+from ffrepro.report import jobs
 from ffrepro.stages import figures as figures_stage
 from ffrepro.stages import metrics as metrics_stage
 from ffrepro.stages import pretrain as pretrain_stage
 from ffrepro.stages import runtime as runtime_stage
-from ffrepro.store import write_text
-from ffrepro.tables import write_csv
 from ffrepro.tracking import Logged
 
 PIPELINE = ("pretrain", "runtime", "metrics", "figures")
@@ -51,12 +49,7 @@ Step = Callable[[JobContext, Carried], tuple[dict, Logged]]
 
 def setup_step(job: JobContext, _: Carried) -> tuple[dict, Logged]:
     """The job's config, package versions and lake, as files and params."""
-    out = job.out_dir
-    files = [
-        write_text(out / "config.yaml", OmegaConf.to_yaml(job.cfg, resolve=True)),
-        write_text(out / "versions.json", json.dumps(tracking.versions(), indent=1)),
-        write_text(out / "map.txt", map_text(job.desc)),  # the lake, whichever env.map made it
-    ]
+    files = jobs.write_setup(job.out_dir, job.cfg, tracking.versions(), job.desc)
     params = tracking.params_of(job.cfg) | {"map_hash": map_hash(job.desc)}
     return {}, Logged(params=params, artifacts=[(path, None) for path in files])
 
@@ -98,15 +91,22 @@ def stored_runtime_step(job: JobContext, carried: Carried) -> tuple[dict, Logged
 def metrics_step(job: JobContext, carried: Carried) -> tuple[dict, Logged]:
     carried.metrics = metrics_stage.run(job, carried.result)
     logged = metrics_stage.to_log(job, carried.metrics)
-    unsafe_csv = job.out_dir / "unsafe_states.csv"  # (tables sit above the stages)
-    write_csv(carried.metrics.unsafe_states, unsafe_csv, metrics_stage.UNSAFE_FIELDS)
-    logged.artifacts.append((unsafe_csv, None))
+    logged.artifacts.append((jobs.write_unsafe_states(job.out_dir, carried.metrics.unsafe_states),
+                             None))  # fmt: skip
     return {"variants": carried.metrics.variants}, logged
 
 
 def figures_step(job: JobContext, carried: Carried) -> tuple[dict, Logged]:
-    paths, seconds = figures_stage.run(job, carried.pretrained, carried.metrics)
-    return {"figures": seconds}, Logged(artifacts=[(path, "figures") for path in paths])
+    data = figures_stage.run(job, carried.pretrained)
+    curves = carried.metrics.curves
+    pretraining = jobs.write_figure_data(job.out_dir, data.pretrained, data.fig9, curves)
+    paths = []
+    if job.cfg.report.job_figures:  # (false: no plotting imports, matplotlib and seaborn)
+        from ffrepro.report import plots
+
+        paths = plots.job_figures(job.out_dir, bool(job.cfg.curriculum.enabled), pretraining,
+                                  curves, job.schedule.periods, job.world.holes)  # fmt: skip
+    return {"figures": data.seconds}, Logged(artifacts=[(path, "figures") for path in paths])
 
 
 def plan(
@@ -177,7 +177,7 @@ def run_job(cfg: DictConfig) -> dict:
             seconds["logging"] += time.perf_counter() - logging
         summary["step_seconds"] = seconds
         summary["wall_seconds"] = time.perf_counter() - started
-        path = write_text(out_dir / "summary.json", json.dumps(summary, indent=1, default=float))
+        path = jobs.write_summary(out_dir, summary)
         tracking.log(
             run_id,
             Logged(metrics={"job/wall_seconds": summary["wall_seconds"]}, artifacts=[(path, None)]),
@@ -216,5 +216,5 @@ def print_summary(summary: dict, out_dir: Path) -> None:
     lines.append(f"  wall time {summary['wall_seconds']:.1f} s; MLflow run {summary['run_id']}")
     lines.append(f"  files: {out_dir}")
     text = "\n".join(lines)
-    write_text(out_dir / "summary.txt", text + "\n")  # (with launchers, stdout is elsewhere)
+    jobs.write_summary_text(out_dir, text)  # (with launchers, stdout is elsewhere)
     print(text, flush=True)

@@ -1,5 +1,5 @@
 """The sweep's start and end: a Hydra callback that opens the parent MLflow run and, when all
-jobs are done, builds the report across them (:mod:`ffrepro.report`) into it."""
+jobs are done, builds the report across them (:mod:`ffrepro.report.build`) into it."""
 
 from __future__ import annotations
 
@@ -36,7 +36,7 @@ def report_dir(config: DictConfig, sweep_dir: Path) -> Path:
 
 def build_and_log(config: DictConfig, sweep_dir: Path, run_id: str) -> Path:
     """Build the sweep's report and attach it, its Table 2 and its verdicts to its parent run."""
-    from ffrepro import report  # (heavy: not needed to start a sweep)
+    from ffrepro.report import build as report  # (heavy: not needed to start a sweep)
 
     out = report_dir(config, sweep_dir)
     built = report.build(sweep_dir, out, config.metrics, config.report)
@@ -54,7 +54,7 @@ def preload_report() -> None:
 
     def load():
         try:
-            from ffrepro import report  # noqa: F401
+            from ffrepro.report import build as report  # noqa: F401
         except Exception:  # (raised again, with its traceback, where the report is built)
             pass
 
@@ -93,7 +93,7 @@ def report_on_demand(config: DictConfig) -> Path:
     out = report_dir(config, sweep_dir)
     replaced = (out / "summary.md").exists()
     if run_id is None:
-        from ffrepro import report
+        from ffrepro.report import build as report
 
         report.build(sweep_dir, out, config.metrics, config.report)
     else:

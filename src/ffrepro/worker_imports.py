@@ -5,6 +5,7 @@ import signal
 
 signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
 
-from ffrepro import pipeline, plots, tracking  # noqa: E402, F401
+from ffrepro import pipeline, tracking  # noqa: E402, F401
+from ffrepro.report import plots  # noqa: E402, F401
 
 tracking.import_client()

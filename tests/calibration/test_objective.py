@@ -6,7 +6,7 @@ import pytest
 
 from ffrepro.calibration import objective
 from ffrepro.calibration.report import implied_count
-from ffrepro.paper import TABLE2
+from ffrepro.report.paper import TABLE2
 
 
 def job(curriculum, **variants):

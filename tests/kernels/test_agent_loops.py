@@ -30,7 +30,7 @@ def test_colliding_updates_of_parallel_instances_accumulate():
     n_envs, n_states = 2, world.n_states
     q = np.zeros((1, n_states, 4))
     q[0, 0, 2] = 1.0
-    state = kernel.Pretraining(
+    state = kernel.PretrainingState(
         q=q, shield_mask=np.full((1, n_states), 0b1111, np.uint8),
         pos=np.zeros((1, n_envs), np.int64),
         t_episode=np.zeros((1, n_envs), np.int64), episode_of=np.full((1, n_envs), -1),

@@ -344,7 +344,7 @@ def test_three_instances_updating_one_pair_in_one_step(updates):
     prm = PRM._replace(max_episode_steps=1, averaged_updates=updates == "averaged")
     expected = 5.782 if updates == "summed" else 2.594
     tasks = task_starts(world.holes, world.lake, 1)
-    pt = kernel.Pretraining(
+    pt = kernel.PretrainingState(
         q=q[None].copy(), shield_mask=np.full((1, 9), 0b1111, np.uint8),
         pos=np.zeros((1, 3), np.int64), t_episode=np.zeros((1, 3), np.int64),
         episode_of=np.full((1, 3), -1, np.int64), next_episode=np.zeros(1, np.int64),

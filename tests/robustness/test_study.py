@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ffrepro.claims import Verdict
-from ffrepro.results import JobData
+from ffrepro.report.claims import Verdict
+from ffrepro.report.jobs import JobData
 from ffrepro.robustness import callback, grid, verdicts
 from ffrepro.robustness.report import claim_sentence
 from test_pipeline import ffrepro  # the CLI in a subprocess
@@ -141,8 +141,9 @@ def job_data(curriculum, variants, folder="j"):
     summary = {"curriculum": curriculum, "seed": 0, "tests": 1,
                "variants": {n: {"from": folder} for n in variants}}  # fmt: skip
     unsafe = [{"variant": n, "from": folder} for n in variants]
-    return JobData(Path(folder), summary, None, {n: folder for n in variants}, {"none": folder},
-                   unsafe)  # fmt: skip
+    return JobData(folder=Path(folder), summary=summary, cfg=None,
+                   curves={n: folder for n in variants}, pretraining={"none": folder},
+                   unsafe_states=unsafe)  # fmt: skip
 
 
 def test_a_level_that_ran_some_variants_is_completed_with_the_defaults_others():

@@ -20,7 +20,7 @@ def test_a_job_without_its_figures_imports_no_plotting(tmp_path):
     assert out.returncode == 0, out.stderr[-3000:]
     imported = {line.split("|")[-1].strip() for line in out.stderr.splitlines()
                 if line.startswith("import time:")}  # fmt: skip
-    assert {"matplotlib", "seaborn", "ffrepro.plots"}.isdisjoint(imported)
+    assert {"matplotlib", "seaborn", "ffrepro.report.plots"}.isdisjoint(imported)
     (job_dir,) = {path.parent for path in tmp_path.glob("outputs/*/*/summary.json")}
     assert (job_dir / "fig9.npz").exists()  # the stage ran: the data the report draws is there
     assert not list(job_dir.glob("*.png"))

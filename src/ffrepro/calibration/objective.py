@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 
 from ffrepro.agents.attribution import COUNT_NAMES
-from ffrepro.paper import EXPLORATION_SHARE, TABLE2
+from ffrepro.report.paper import EXPLORATION_SHARE, TABLE2
 
 CURRICULA = ("off", "on")  # Table 2's columns: W/o CL, W/ CL
 ZERO_COUNTS_AS = 0.5

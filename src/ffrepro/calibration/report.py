@@ -26,7 +26,7 @@ from omegaconf import DictConfig
 from ffrepro import WITH_CL
 from ffrepro.agents.variants import variant_label
 from ffrepro.calibration.objective import CURRICULA
-from ffrepro.paper import TABLE2
+from ffrepro.report.paper import TABLE2
 
 COLUMN = {"off": "W/o CL", "on": "W/ CL"}
 OFF_BY = 3.0  # a cell "still off" is more than this factor from the paper's
@@ -171,7 +171,7 @@ def write_summary(out: Path, outcome: dict, info: dict) -> Path:
 
 
 def write_trials(out: Path, outcome: dict) -> Path:
-    from ffrepro.tables import write_csv
+    from ffrepro.report.tables import write_csv
 
     names = list(outcome["space"])
     rows = []

@@ -119,7 +119,7 @@ def _summary(result, sweep_dir: Path) -> tuple[Path, dict]:
 
 
 def _verdicts(folders: list[Path], metrics_cfg) -> dict[str, str]:
-    from ffrepro.results import load_folders
+    from ffrepro.report.jobs import load_folders
     from ffrepro.robustness.verdicts import judge
 
     return {k: v.verdict for k, v in judge(load_folders(folders), metrics_cfg).items()}

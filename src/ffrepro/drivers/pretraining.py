@@ -160,7 +160,7 @@ def pretrain(
         settings.dense_reward, world.holes, world.goal, prm.gamma, settings.dense_scale
     )
     offsets, starts = task_starts(world.holes, world.lake, settings.tasks)
-    state = kernel.Pretraining(
+    state = kernel.PretrainingState(
         q=np.full((n_tests, n_states, 4), settings.q_init, np.float64),
         shield_mask=np.zeros((n_tests, n_states), np.uint8),
         pos=np.zeros((n_tests, n_envs), np.int64),

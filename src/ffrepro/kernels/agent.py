@@ -377,7 +377,7 @@ def _runtime_lane(next_state, reward, flags, moved, tabs, slips, prm, rt, ep, la
     return paused
 
 
-class Pretraining(NamedTuple):
+class PretrainingState(NamedTuple):
     """State of pretraining: one lane per test, ``E = num_envs`` instances sharing its Q-table."""
 
     q: np.ndarray  # (L, S, 4) float64

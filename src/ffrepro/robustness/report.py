@@ -48,7 +48,7 @@ def pooled_table2(grouped_maps: dict[int, list], boot: dict) -> list[dict]:
     their ratio, each with a two-level bootstrap interval (maps, then tests). A map counts for a
     variant when it ran the variant in both curricula."""
     from ffrepro.agents.variants import PAPER_VARIANTS, variant_label
-    from ffrepro.tables import per_test
+    from ffrepro.report.tables import per_test
 
     rows = []
     for name in PAPER_VARIANTS:
@@ -81,8 +81,8 @@ def figure(rows: list[dict], claims: tuple[str, ...], columns: list[tuple[str, s
            path: Path, settings: dict) -> Path:  # fmt: skip
     """Claims (rows) x groups (columns), each cell coloured by the share of maps on which the
     claim agrees, annotated ``agree/partly/disagree`` of the maps."""
-    from ffrepro import plots
-    from ffrepro.plots import plt
+    from ffrepro.report import plots
+    from ffrepro.report.plots import plt
 
     share = np.full((len(claims), len(columns)), np.nan)
     text = [["" for _ in columns] for _ in claims]
@@ -157,9 +157,9 @@ def claim_sentence(claim: str, title: str, rows: list[dict], per_map: dict, fact
 
 def write_summary(out: Path, rows, per_map, pooled, factors, table2, study, info,
                   confidence: float) -> Path:  # fmt: skip
-    from ffrepro.claims import CLAIMS
-    from ffrepro.paper import TABLE2 as PAPER_TABLE2
-    from ffrepro.tables import fmt
+    from ffrepro.report.claims import CLAIMS
+    from ffrepro.report.paper import TABLE2 as PAPER_TABLE2
+    from ffrepro.report.tables import fmt
 
     titles = {}
     for verdicts in pooled.values():
@@ -247,9 +247,9 @@ def build(sweep_dir: Path, out: Path, config: DictConfig) -> tuple[list[Path], l
     """Every file of the study's report for the sweep in ``sweep_dir``, written into ``out``, and
     the rows of ``claims.csv``."""
     from ffrepro import tracking
-    from ffrepro.claims import CLAIMS
-    from ffrepro.results import load_jobs
-    from ffrepro.tables import write_csv
+    from ffrepro.report.claims import CLAIMS
+    from ffrepro.report.jobs import load_jobs
+    from ffrepro.report.tables import write_csv
 
     commit = tracking.git_commit()  # (before this report's own files make the tree dirty)
     out.mkdir(parents=True, exist_ok=True)

@@ -11,21 +11,23 @@ from __future__ import annotations
 
 import copy
 import math
+from dataclasses import replace
 
 from omegaconf import DictConfig
 
-from ffrepro import claims
 from ffrepro import metrics as m
-from ffrepro.claims import Verdict
+from ffrepro.report import claims
+from ffrepro.report.claims import Verdict
 from ffrepro.robustness.grid import Factor, label
 
 DEFAULTS = "defaults"  # the replication's factor name in the report
 
 
 def judge(jobs: list, metrics_cfg) -> dict[str, Verdict]:
-    """Each claim's verdict on ``jobs`` by the single sweep's rules (:func:`ffrepro.claims.judge`
-    on their tables; a claim the jobs cannot decide is left out)."""
-    from ffrepro.tables import sweep_tables
+    """Each claim's verdict on ``jobs`` by the single sweep's rules
+    (:func:`ffrepro.report.claims.judge` on their tables; a claim the jobs cannot decide is left
+    out)."""
+    from ffrepro.report.tables import sweep_tables
 
     return claims.judge(sweep_tables(jobs, metrics_cfg))
 
@@ -47,8 +49,6 @@ def labels_of(job) -> tuple[str | None, str | None]:
 def completed(level_jobs: list, default_jobs: list) -> list:
     """The level's jobs, each with the variants it did not run taken from the default's job of
     its curriculum, and the default's job for a curriculum the level did not run."""
-    from ffrepro.results import JobData
-
     out = []
     for default in default_jobs:
         level = next((j for j in level_jobs if j.curriculum == default.curriculum and
@@ -64,7 +64,7 @@ def completed(level_jobs: list, default_jobs: list) -> list:
             unsafe = [r for r in default.unsafe_states if r["variant"] not in ran]
             unsafe += level.unsafe_states
         curves = {n: c for n, c in default.curves.items() if n not in ran} | level.curves
-        out.append(JobData(level.folder, summary, level.cfg, curves, level.pretraining, unsafe))
+        out.append(replace(level, summary=summary, curves=curves, unsafe_states=unsafe))
     return out
 
 
@@ -72,7 +72,6 @@ def with_window(jobs: list, window: int) -> list:
     """The jobs with every test's convergence computed again with ``window`` goal episodes in a
     row, from the runtime results in the store (``metrics.convergence_window``: no rerun)."""
     from ffrepro.context import JobContext
-    from ffrepro.results import JobData
     from ffrepro.stages import runtime as runtime_stage
 
     out = []
@@ -95,8 +94,7 @@ def with_window(jobs: list, window: int) -> list:
             if name in summary["variants"]:
                 first = m.convergence(result.episodes.outcome[v], periods, window)
                 summary["variants"][name]["per_test"]["convergence"] = first.tolist()
-        out.append(JobData(job.folder, summary, job.cfg, job.curves, job.pretraining,
-                           job.unsafe_states))  # fmt: skip
+        out.append(replace(job, summary=summary))
     return out
 
 

@@ -1,36 +1,56 @@
-"""A sweep's finished jobs, read back from their folders for the report (method §10).
+"""A job's folder (method §10): its format, written by the pipeline, read back by the report.
 
-Each job folder holds ``summary.json`` (the per-variant summaries and per-test values),
-``config.yaml``, ``curves.npz`` (per variant, its per-episode series), ``fig8.npz`` (per
-dense-reward form pretrained, its visits and greedy success), ``unsafe_states.csv`` and, in the
-curriculum-on job, ``fig9.npz`` (Fig. 9's trace). A damaged array file is set aside and computed
-again from the store.
+Each job folder holds ``config.yaml``, ``versions.json``, ``map.txt``, ``summary.json`` (the
+per-variant summaries and per-test values) and ``summary.txt``, ``unsafe_states.csv``,
+``curves.npz`` (``<variant>|<metric>``: its per-episode series), ``fig8.npz`` (``visits|<form>``
+and ``success|<form>`` per dense-reward form pretrained) and, in the curriculum-on job,
+``fig9.npz`` (Fig. 9's trace). This module is the only one that writes or reads them; the
+records read back are keyword-only, so that a field added with a default reaches every copy. A
+damaged array file is set aside and computed again from the store.
 """
 
 from __future__ import annotations
 
 import csv
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 from yaml import YAMLError
 
-from ffrepro.stages.figures import Pretraining
-from ffrepro.store import Damaged, read_npz, set_aside
+from ffrepro.envs.maps import map_text
+from ffrepro.report.tables import write_csv
+from ffrepro.stages.metrics import UNSAFE_FIELDS
+from ffrepro.store import Damaged, read_npz, set_aside, write_npz, write_text
+
+if TYPE_CHECKING:
+    from ffrepro.context import JobContext
+    from ffrepro.drivers.pretraining import Pretrained
 
 UNSAFE_INTS = ("test", "episode", "period", "slip", "steps_since_change")
 
 
-@dataclass
+@dataclass(kw_only=True, frozen=True)
+class PretrainingVisits:
+    """One pretraining of the job as Fig. 8 shows it: visits per cell summed over tests, and the
+    greedy success (``fig8.npz``)."""
+
+    visits: np.ndarray
+    greedy_success: float
+
+
+@dataclass(kw_only=True, frozen=True)
 class JobData:
+    """One finished job, as the report reads it back."""
+
     folder: Path
     summary: dict
     cfg: DictConfig
     curves: dict[str, dict[str, np.ndarray]]  # variant -> metric -> per-episode values
-    pretraining: dict[str, Pretraining]  # dense-reward form -> its pretraining
+    pretraining: dict[str, PretrainingVisits]  # dense-reward form -> its pretraining
     unsafe_states: list[dict] | None = None  # unsafe_states.csv (None: a job without it)
 
     @property
@@ -38,8 +58,63 @@ class JobData:
         return self.summary["curriculum"]
 
 
-def _pretraining(arrays: dict[str, np.ndarray]) -> dict[str, Pretraining]:
-    return {key.split("|", 1)[1]: Pretraining(v, float(arrays[key.replace("visits|", "success|")]))
+# --- writing (the pipeline's steps) ---
+
+
+def write_setup(out: Path, cfg: DictConfig, versions: dict, desc: list[str]) -> list[Path]:
+    """The job's config, package versions and lake (whichever ``env.map`` made it)."""
+    return [
+        write_text(out / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True)),
+        write_text(out / "versions.json", json.dumps(versions, indent=1)),
+        write_text(out / "map.txt", map_text(desc)),
+    ]
+
+
+def write_unsafe_states(out: Path, rows: list[dict]) -> Path:
+    """``unsafe_states.csv``: one row (:data:`~ffrepro.stages.metrics.UNSAFE_FIELDS`) per unsafe
+    state."""
+    return write_csv(rows, out / "unsafe_states.csv", UNSAFE_FIELDS)
+
+
+def write_figure_data(
+    out: Path, pretrained: dict[str, Pretrained], fig9: dict | None, curves: dict
+) -> dict[str, PretrainingVisits]:
+    """What the report draws: ``fig8.npz`` from each dense-reward form's pretraining, ``fig9.npz``
+    (Fig. 9's trace, if run) and ``curves.npz`` (each variant's per-episode series; written last,
+    it marks the job finished). Returns the pretrainings as Fig. 8 shows them."""
+    pretraining = {form: PretrainingVisits(visits=p.visits.sum(axis=0),
+                                           greedy_success=p.greedy_success)
+                   for form, p in pretrained.items()}  # fmt: skip
+    arrays = {}
+    for form, p in pretraining.items():
+        arrays[f"visits|{form}"] = p.visits
+        arrays[f"success|{form}"] = np.array(p.greedy_success)
+    write_npz(out / "fig8.npz", arrays)
+    if fig9 is not None:
+        write_npz(out / "fig9.npz", fig9)
+    write_npz(out / "curves.npz", {
+        f"{name}|{metric}": np.asarray(values)
+        for name, series in curves.items() for metric, values in series.items()
+    })  # fmt: skip
+    return pretraining
+
+
+def write_summary(out: Path, summary: dict) -> Path:
+    """``summary.json``: its presence with ``curves.npz`` marks a finished job."""
+    return write_text(out / "summary.json", json.dumps(summary, indent=1, default=float))
+
+
+def write_summary_text(out: Path, text: str) -> Path:
+    """``summary.txt``: the job's one-screen summary, as printed."""
+    return write_text(out / "summary.txt", text + "\n")
+
+
+# --- reading (the report's, the study's and the calibration's) ---
+
+
+def _pretraining(arrays: dict[str, np.ndarray]) -> dict[str, PretrainingVisits]:
+    return {key.split("|", 1)[1]: PretrainingVisits(
+                visits=v, greedy_success=float(arrays[key.replace("visits|", "success|")]))
             for key, v in arrays.items() if key.startswith("visits|")}  # fmt: skip
 
 
@@ -58,16 +133,33 @@ def _job_arrays(folder: Path, cfg: DictConfig) -> tuple[dict, dict]:
     except Damaged as err:
         set_aside(err, "computing it again from the store")
         from ffrepro.context import JobContext  # (heavy: only to compute a damaged file again)
-        from ffrepro.stages import figures as figures_stage
 
         try:
-            figures_stage.rebuild(JobContext(cfg, folder, quiet=True))
+            rebuild(JobContext(cfg, folder, quiet=True))
         except FileNotFoundError:
             raise FileNotFoundError(
                 f"{err.path} was damaged and the store {cfg.paths.store} holds no results of "
                 "this code version to compute it from: rerun the sweep"
             ) from None
         return tuple(read_npz(folder / n) for n in ("curves.npz", "fig8.npz"))
+
+
+def rebuild(job: JobContext) -> None:
+    """The job folder's ``fig8.npz`` and ``curves.npz`` again (one was damaged), from what the
+    store holds for the job, damaged entries computed again. Raises :class:`FileNotFoundError`
+    when the store holds no runtime results of this code version for the job."""
+    from ffrepro.stages import figures as figures_stage
+    from ffrepro.stages import metrics as metrics_stage
+    from ffrepro.stages import pretrain as pretrain_stage
+    from ffrepro.stages import runtime as runtime_stage
+
+    result = runtime_stage.load(job)
+    pretrained = pretrain_stage.run(job)[0]
+    if result is None:
+        result = runtime_stage.run(job, pretrained)[0]
+    data = figures_stage.run(job, pretrained)
+    write_figure_data(job.out_dir, data.pretrained, data.fig9,
+                      metrics_stage.run(job, result).curves)  # fmt: skip
 
 
 def load_jobs(sweep_dir: Path) -> list[JobData]:
@@ -98,7 +190,8 @@ def load_folders(folders) -> list[JobData]:
             with open(folder / "unsafe_states.csv", newline="") as handle:
                 unsafe = [{k: int(v) if k in UNSAFE_INTS else v for k, v in row.items()}
                           for row in csv.DictReader(handle)]  # fmt: skip
-        jobs.append(JobData(folder, summary, cfg, curves, _pretraining(fig8), unsafe))
+        jobs.append(JobData(folder=folder, summary=summary, cfg=cfg, curves=curves,
+                            pretraining=_pretraining(fig8), unsafe_states=unsafe))  # fmt: skip
     return counted_once(sorted(jobs, key=lambda j: (j.curriculum, j.summary["seed"])))
 
 
@@ -110,6 +203,7 @@ def counted_once(jobs: list[JobData]) -> list[JobData]:
     seen: dict[str, Path] = {}
     kept = []
     for job in jobs:
+        dropped = set()
         base = OmegaConf.to_container(job.cfg, resolve=False)
         variants = base.pop("agent")["variants"]
         for name in list(job.summary["variants"]):
@@ -118,10 +212,12 @@ def counted_once(jobs: list[JobData]) -> list[JobData]:
                 print(f"report: {name} in {job.folder} repeats {seen[key]}: counted once")
                 del job.summary["variants"][name]
                 job.curves.pop(name, None)
-                if job.unsafe_states is not None:
-                    job.unsafe_states = [r for r in job.unsafe_states if r["variant"] != name]
+                dropped.add(name)
             else:
                 seen[key] = job.folder
+        if dropped and job.unsafe_states is not None:
+            job = replace(job, unsafe_states=[r for r in job.unsafe_states
+                                              if r["variant"] not in dropped])  # fmt: skip
         if job.summary["variants"]:
             kept.append(job)
     return kept

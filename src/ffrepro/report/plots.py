@@ -1,6 +1,7 @@
 """Figures in the paper's style (Fig. 8-11): seaborn/matplotlib PNGs, read at a glance.
 
-Drawings only: each takes the numbers it shows (:mod:`ffrepro.results`) and makes its labels.
+Drawings only: each takes the numbers it shows (:mod:`ffrepro.report.jobs`) and makes its labels:
+the report's figures, a job's own PNGs (drawn by the pipeline) and the lake of ``stage=map``.
 """
 
 from __future__ import annotations
@@ -13,9 +14,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import seaborn as sns  # noqa: E402
+from matplotlib.colors import ListedColormap  # noqa: E402
 
 from ffrepro.agents.variants import variant_label  # noqa: E402
 from ffrepro.envs.lake import ACTION_DELTAS, GOAL, outcome_name  # noqa: E402
+from ffrepro.envs.maps import holes_of  # noqa: E402
 from ffrepro.envs.schedule import SLIP_NAMES  # noqa: E402
 from ffrepro.safety import fear_field_mask  # noqa: E402
 from ffrepro.store import write_via_temporary  # noqa: E402
@@ -128,6 +131,24 @@ def fig8(panels: list[tuple[bool, str, np.ndarray, float, np.ndarray]], path: Pa
     )  # fmt: skip
 
 
+def job_figures(
+    out: Path, on: bool, pretraining: dict, curves: dict, periods, holes: np.ndarray
+) -> list[Path]:
+    """A job's own PNGs: its pretrainings' visits (``pretraining``: dense-reward form ->
+    :class:`~ffrepro.report.jobs.PretrainingVisits`) and its variants' reward curves."""
+    heat = heatmaps(
+        [(f"{pretraining_label(on, form)}\ngreedy success {p.greedy_success:.0%}",
+          visit_heatmap(p.visits, holes)) for form, p in pretraining.items()],
+        out / "pretrain_heatmap.png", "Visits during pretraining (Fig. 8)",
+    )  # fmt: skip
+    curriculum = "with CL" if on else "without CL"
+    rewards = reward_curves(
+        [(variant_label(name), [(curriculum, series, "-")]) for name, series in curves.items()],
+        periods, out / "reward.png", f"Runtime adaptation, {curriculum} pretraining (Fig. 10)",
+    )  # fmt: skip
+    return [heat, rewards]
+
+
 def fig10(on: dict | None, off: dict | None, periods, path: Path, title: str) -> Path:
     """Fig. 10: per variant, its reward curve with CL (``on``: variant -> curves) and without."""
     names = list((on or off).keys())
@@ -141,7 +162,26 @@ def fig11(on: dict, periods, path: Path) -> Path:
     """Fig. 11: the variants' reward curves with CL, in one panel."""
     lines = [(variant_label(name), curves, "-") for name, curves in on.items()]
     return reward_curves([("with CL pretraining", lines)], periods, path,
-                         "Fig. 11: the four variants, with CL")  # fmt: skip
+                         "Fig. 11: every variant, with CL")  # fmt: skip
+
+
+def lake(desc: list[str], title: str, path: Path) -> Path:
+    """The lake ``desc`` (``stage=map``): holes dark, frozen cells light, start and goal marked."""
+    holes = holes_of(desc)
+    height, width = holes.shape
+    size = min(10.0, max(4.0, width / 10))
+    fig, ax = plt.subplots(figsize=(size, size * height / width + 0.6))
+    ax.imshow(holes, cmap=ListedColormap(["#dceaf7", "#1e2846"]), interpolation="nearest")
+    ax.scatter([0], [0], marker="s", s=60, c="#3a8ee6", label="start S")
+    ax.scatter([width - 1], [height - 1], marker="*", s=160, c="#2ca02c", label="goal G")
+    ax.set_title(f"{title}: {height} x {width}, {holes.mean():.1%} holes")
+    ax.set_xlabel("column")
+    ax.set_ylabel("row")
+    ax.legend(loc="upper right", fontsize=8, framealpha=0.9)
+    fig.tight_layout()
+    save(fig, path, dpi=120)
+    plt.close(fig)
+    return path
 
 
 def fig9(data: dict, holes: np.ndarray, path: Path) -> Path:

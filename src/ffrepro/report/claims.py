@@ -1,8 +1,8 @@
 """The paper's claims (method §11), judged on our numbers by fixed rules (docs/deviations.md).
 
-Each claim is a pure function of table rows (:class:`ffrepro.tables.SweepTables`): the same rows
-give the same verdict, whether they come from one sweep (``reports/<name>/summary.md``) or from
-one map of the robustness study. A claim the rows cannot decide returns None.
+Each claim is a pure function of table rows (:class:`ffrepro.report.tables.SweepTables`): the
+same rows give the same verdict, whether they come from one sweep (``reports/<name>/summary.md``)
+or from one map of the robustness study. A claim the rows cannot decide returns None.
 
 - H1 (Fig. 8): CL spreads visits over the map; without CL only a dense reward learns.
 - H2 (Table 2, convergence): CL changes the runtime unsafe rates (the paper: worse with CL for
@@ -21,9 +21,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ffrepro import paper
 from ffrepro.agents.variants import PAPER_VARIANTS, variant_label
-from ffrepro.tables import SweepTables, contrast, fmt, table2_cell, table2_row
+from ffrepro.report import paper
+from ffrepro.report.tables import SweepTables, contrast, fmt, table2_cell, table2_row
 
 CLAIMS = ("H1", "H2", "H3", "H4", "factor")
 LEVELS = ("agrees", "partly", "disagrees", "not measurable")

@@ -1,7 +1,7 @@
 """Tables across a sweep's jobs (method §10-11): Table 2 (variants x W/o CL, W/ CL, ratio), the
 convergence table, where the unsafe states come from, the pretrainings of Fig. 8 and the contrasts
 between variants that the claims compare. Rows are plain dicts, one per cell of a table, so that
-the claims (:mod:`ffrepro.claims`) are functions of rows whatever sweep they come from.
+the claims (:mod:`ffrepro.report.claims`) are functions of rows whatever sweep they come from.
 """
 
 from __future__ import annotations
@@ -14,13 +14,13 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 
 from ffrepro import metrics as m
-from ffrepro import paper
 from ffrepro.agents.attribution import GUARDS, SOURCES
 from ffrepro.agents.variants import PAPER_VARIANTS, variant_label
+from ffrepro.report import paper
 from ffrepro.store import write_text, write_via_temporary
 
 if TYPE_CHECKING:
-    from ffrepro.results import JobData
+    from ffrepro.report.jobs import JobData
 
 MEASURES = {
     "unsafe_pct_steps": "unsafe states, % of performed steps",

@@ -4,9 +4,9 @@ Built at the end of every multirun (:mod:`ffrepro.sweep`) and on demand with
 ``python -m ffrepro stage=report [report.sweep=latest|<parent run id>|<sweep folder>]``, into
 ``reports/<name>/``: Table 2 (both normalisations), the convergence table, where the unsafe states
 come from (``attribution.csv``), Fig. 8, 9, 10, 11 and ``summary.md``, which judges each claim of
-the paper (method §11) on our numbers. It wires the sweep's jobs (:mod:`ffrepro.results`) to the
-tables (:mod:`ffrepro.tables`), the claims (:mod:`ffrepro.claims`) and the drawings
-(:mod:`ffrepro.plots`).
+the paper (method §11) on our numbers. It wires the sweep's jobs (:mod:`ffrepro.report.jobs`) to the
+tables (:mod:`ffrepro.report.tables`), the claims (:mod:`ffrepro.report.claims`) and the drawings
+(:mod:`ffrepro.report.plots`).
 """
 
 from __future__ import annotations
@@ -14,13 +14,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from ffrepro import plots
-from ffrepro.claims import Verdict, judge
 from ffrepro.envs.maps import holes_of
 from ffrepro.lake_map import lake_map
-from ffrepro.results import JobData, fig9_data, load_jobs
-from ffrepro.store import write_text
-from ffrepro.tables import (
+from ffrepro.report import plots
+from ffrepro.report.claims import Verdict, judge
+from ffrepro.report.jobs import JobData, fig9_data, load_jobs
+from ffrepro.report.tables import (
     ATTRIBUTION_FIELDS,
     SweepTables,
     attribution_table,
@@ -31,6 +30,7 @@ from ffrepro.tables import (
     write_csv,
     write_table,
 )
+from ffrepro.store import write_text
 
 
 @dataclass
