@@ -37,6 +37,10 @@ metrics:              # method §10
   bootstrap_resamples: 2000
   confidence: 0.95
   bootstrap_seed: 0
+  claims:                        # what each claim compares (method §11, ffrepro.report.claims)
+    h4_rivals: [q, shielded, fear_field]  # H4: the variants adaptive exploration must be ahead
+                                 # of (the paper's other three; a variant of one's own is in
+                                 # every table but no claim unless named here)
 
 qlearning:            # §3.3, Table 3 "Agent"
   alpha: 0.4

@@ -85,6 +85,7 @@ SWITCHES = {
     "shielded": {"shield": True, "fear_field": False, "adaptive_exploration": False},
     "fear_field": {"shield": True, "fear_field": True, "adaptive_exploration": False},
     "adaptive": {"shield": True, "fear_field": True, "adaptive_exploration": True},
+    "shielded_adaptive": {"shield": True, "fear_field": False, "adaptive_exploration": True},
 }
 
 

@@ -4,8 +4,13 @@ import math
 
 import pytest
 
+from omegaconf import OmegaConf
+
 from ffrepro.report import claims
 from ffrepro.report.tables import SweepTables
+
+RIVALS = ("q", "shielded", "fear_field")  # metrics.claims.h4_rivals, conf/config.yaml's
+CLAIMS_CFG = OmegaConf.create({"h4_rivals": list(RIVALS)})
 
 
 def pretraining(cl=(1.0, 0.8), **off):
@@ -63,6 +68,15 @@ def test_h2_scores_each_variant_against_the_paper_direction_and_adaptive_converg
     assert claims.h2([t2("q", (1.0, 0.5, 2.0))], same).level == "disagrees"
 
 
+def test_h2_judges_only_the_variants_of_the_paper_table2():
+    """A variant of one's own has no paper direction to move: H2 leaves it out."""
+    table2 = [t2("q", (1.5, 1.2, 2.0)), t2("fear_field", (0.01, 0.002, 0.05))]
+    better_with_cl = [conv("adaptive", "on", 0.9), conv("adaptive", "off", 0.5)]
+    ours = t2("shielded_adaptive", (0.2, 0.1, 0.5))  # CL raises it: would count against
+    assert claims.h2([*table2, ours], better_with_cl) == claims.h2(table2, better_with_cl)
+    assert claims.h2([ours], better_with_cl) is None
+
+
 def test_h2_reads_a_variant_unsafe_on_one_side_only_as_a_direction():
     """No interval (NaN): zero unsafe states with CL and some without means CL lowers it."""
     nan = (math.nan, math.nan, math.nan)
@@ -98,14 +112,29 @@ def test_h4_needs_adaptive_ahead_and_at_least_half_in_every_slippery_period():
             for v, share in (("adaptive", 0.6), ("shielded", 0.3))]  # fmt: skip
     rows += [conv("shielded", "on", 0.9, slip=0, period=0), conv("adaptive", "on", 0.0, slip=0,
                                                                 period=0)]  # fmt: skip
-    v = claims.h4(rows)
+    v = claims.h4(rows, RIVALS)
     assert v.level == "agrees" and v.value == 0.6  # slip 0 is not judged
     rows[0] = conv("adaptive", "off", 0.45, slip=1, period=1)
-    v = claims.h4(rows)
+    v = claims.h4(rows, RIVALS)
     assert v.level == "disagrees" and v.value == 0.45  # the lowest share is the key number
-    assert claims.h4([conv("adaptive", "on", 0.9)]) is None  # nothing to be ahead of
+    assert claims.h4([conv("adaptive", "on", 0.9)], RIVALS) is None  # nothing to be ahead of
     behind = [conv("adaptive", "on", 0.6), conv("shielded", "on", 0.7), conv("q", "on", 0.1)]
-    assert claims.h4(behind).level == "disagrees"
+    assert claims.h4(behind, RIVALS).level == "disagrees"
+
+
+def test_h4_compares_adaptive_with_its_rivals_only():
+    """A variant of one's own that converges more often than adaptive exploration (90% against
+    60%) leaves H4 as it is, unless the config names it a rival."""
+    rows = [conv(v, cl, share, slip=s, period=p) for cl in ("off", "on")
+            for p, s in ((1, 1), (3, 2), (5, 3))
+            for v, share in (("adaptive", 0.6), ("shielded", 0.3), ("q", 0.1))]  # fmt: skip
+    ours = [conv("shielded_adaptive", cl, 0.9, slip=3, period=5) for cl in ("off", "on")]
+    alone = claims.h4(rows, RIVALS)
+    assert alone.level == "agrees"
+    assert claims.h4(rows + ours, RIVALS) == alone  # the same verdict, evidence and numbers
+    named = claims.h4(rows + ours, (*RIVALS, "shielded_adaptive"))
+    assert named.level == "disagrees" and "best other 90%" in named.evidence
+    assert claims.h4([conv("adaptive", "on", 0.6), *ours], RIVALS) is None  # no rival ran
 
 
 @pytest.mark.parametrize(("ratio", "unsafe", "level", "verdict"), [
@@ -117,13 +146,13 @@ def test_h4_needs_adaptive_ahead_and_at_least_half_in_every_slippery_period():
     ((math.nan,) * 3, (0, 0), "not measurable",
      "not measurable (the shield reached no unsafe state either)"),
 ])  # fmt: skip
-def test_the_factor_agrees_when_its_interval_holds_5_54(ratio, unsafe, level, verdict):
-    v = claims.factor([c("on", "shielded", "adaptive", ratio, unsafe)])
+def test_times_lower_agrees_when_its_interval_holds_5_54(ratio, unsafe, level, verdict):
+    v = claims.times_lower([c("on", "shielded", "adaptive", ratio, unsafe)])
     assert (v.level, v.verdict) == (level, verdict)
-    assert claims.factor([c("off", "shielded", "adaptive", ratio, unsafe)]) is None
+    assert claims.times_lower([c("off", "shielded", "adaptive", ratio, unsafe)]) is None
 
 
 def test_judge_leaves_out_what_the_tables_cannot_decide():
     tables = SweepTables([], [], pretraining(none=(0.0, 0.1)), [], None)
-    assert list(claims.judge(tables)) == ["H1"]
-    assert set(claims.LEVELS) >= {v.level for v in claims.judge(tables).values()}
+    assert list(claims.judge(tables, CLAIMS_CFG)) == ["H1"]
+    assert set(claims.LEVELS) >= {v.level for v in claims.judge(tables, CLAIMS_CFG).values()}

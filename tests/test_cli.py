@@ -135,6 +135,11 @@ def test_map_stage_draws_a_generated_map(tmp_path):
         ("model.keep_cut_short=yes", "model.keep_cut_short='yes': must be true or false"),
         ("qlearning.shared_updates=mean",
          "qlearning.shared_updates='mean': allowed are summed, averaged"),
+        ("metrics.claims.h4_rivals=[q,adaptive]", "metrics.claims.h4_rivals=['q', 'adaptive']: "
+                                                  "must be a list of variant names, each once"),
+        ("metrics.claims.h4_rivals=[q,q]", "metrics.claims.h4_rivals=['q', 'q']: must be"),
+        ("metrics.claims.h4_rivals=[]", "metrics.claims.h4_rivals=[]: must be"),
+        ("metrics.claims.h4_rivals=q", "metrics.claims.h4_rivals='q': must be"),
     ],
 )
 def test_invalid_switch_values_name_the_key(make_cfg, override, message):

@@ -80,7 +80,7 @@ def check_smoke_sweep(client: MlflowClient) -> tuple:
     assert parent.data.params == {"experiment": "smoke", "curriculum": "on,off"}
     tags, metrics = parent.data.tags, parent.data.metrics
     assert len(tags["mlflow.source.git.commit"]) == 40
-    claims = {f"claim/{c}" for c in ("H1", "H2", "H3", "H4", "factor")}
+    claims = {f"claim/{c}" for c in ("H1", "H2", "H3", "H4", "times_lower")}
     assert {k for k in tags if k.startswith("claim/")} <= claims
     assert "claim/H1" in tags and tags["claim/H1"] in ("agrees", "does not agree")
     for variant in VARIANTS:

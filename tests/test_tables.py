@@ -1,10 +1,13 @@
-"""The sweep's tables on hand-made jobs: Table 2's counts, attribution, contrasts."""
+"""The sweep's tables on hand-made jobs: Table 2's counts, attribution, contrasts, a variant of
+one's own."""
+
+import dataclasses
 
 import numpy as np
 import pytest
 from omegaconf import OmegaConf
 
-from ffrepro.report import tables
+from ffrepro.report import claims, tables
 
 METRICS = OmegaConf.create({"bootstrap_resamples": 200, "confidence": 0.95, "bootstrap_seed": 0})
 
@@ -68,3 +71,48 @@ def test_a_contrast_is_the_ratio_of_the_pooled_means_with_its_counts(sweep_job):
     adaptive = tables.contrast(rows, "on", "shielded", "adaptive")
     assert adaptive["ratio"] == np.inf and adaptive["unsafe_denominator"] == 0
     assert tables.contrast(rows, "off", "shielded", "fear_field") is None
+
+
+#: agent=[all,shielded_adaptive]: the paper's four, then a variant of one's own
+FIVE = ("q", "shielded", "fear_field", "adaptive", "shielded_adaptive")
+
+
+def five_variant_jobs(sweep_job, variants):
+    """Both curricula, 2 tests over 2 periods (slip 0, then 3): every variant converges in P1 in
+    test 0 only, ``shielded_adaptive`` in both tests and reaches 2 unsafe states in P1."""
+    jobs = []
+    for curriculum in ("off", "on"):
+        j = sweep_job(curriculum, variants, curriculum=curriculum, unsafe={"shielded_adaptive": 2})
+        j.cfg.schedule = {"periods": [[0, 10], [3, 10]]}
+        for name, s in j.summary["variants"].items():
+            s["per_test"]["convergence"] = [[0, 4], [0, 3 if name == "shielded_adaptive" else -1]]
+        state = {"variant": "shielded_adaptive", "test": 0, "episode": 12, "period": 1, "slip": 3,
+                 "steps_since_change": 2, "source": "exploration", "guard": "model_error"}
+        jobs.append(dataclasses.replace(j, unsafe_states=[state] * (2 * ("shielded_adaptive" in
+                                                                         variants))))
+    return jobs
+
+
+def test_a_variant_of_ones_own_is_in_every_table_and_in_no_claim(sweep_job):
+    """The fifth after the paper's four, in the config's order; beside the paper its cells are
+    empty; the verdicts are those of the four alone, though it converges more often."""
+    t = tables.sweep_tables(five_variant_jobs(sweep_job, FIVE), METRICS)
+    assert [r["variant"] for r in t.table2 if r["measure"] == "unsafe_pct_steps"] == list(FIVE)
+    beside = tables.table2_beside_paper(t.table2)
+    assert beside[2].startswith("| Q-Learning | 0 [0, 0] | 0.03383 | 0 [0, 0] | 0.02768 |")
+    assert beside[-1].startswith("| shielded_adaptive | 0.001 [")  # 2 of 1000 steps in test 0
+    assert beside[-1].split(" | ")[2::2] == ["—", "—", "— |"]
+    for curriculum in ("off", "on"):
+        rows = [r for r in t.convergence if r["curriculum"] == curriculum and r["period"] == 1]
+        assert [(r["variant"], r["share_converged"]) for r in rows] == [
+            *((n, 0.5) for n in FIVE[:4]), ("shielded_adaptive", 1.0)]
+    assert [tuple(r.values()) for r in t.attribution] == [
+        ("shielded_adaptive", c, 1, 3, "exploration", "model_error", 2) for c in ("off", "on")]
+    lines = tables.attribution_table(five_variant_jobs(sweep_job, FIVE))
+    assert [line.split(" | ")[:3] for line in lines if "shielded_adaptive" in line] == [
+        ["| shielded_adaptive", "off", "2"], ["| shielded_adaptive", "on", "2"]]
+    cfg = OmegaConf.create({"h4_rivals": ["q", "shielded", "fear_field"]})
+    four = tables.sweep_tables(five_variant_jobs(sweep_job, FIVE[:4]), METRICS)
+    verdicts = {k: v[:4] for k, v in claims.judge(t, cfg).items()}  # (NaN key numbers unequal)
+    assert verdicts == {k: v[:4] for k, v in claims.judge(four, cfg).items()}
+    assert set(verdicts) == {"H2", "H3", "H4", "times_lower"}

@@ -155,6 +155,14 @@ def _validate(cfg: DictConfig) -> None:
     _number(cfg, "metrics.bootstrap_resamples", 10, 10**7, integer=True)
     _number(cfg, "metrics.confidence", 0.0, 1.0, low_open=True)
     _number(cfg, "metrics.bootstrap_seed", 0, 2**63 - 1, integer=True)
+    rivals = _get(cfg, "metrics.claims.h4_rivals")
+    names = list(rivals) if isinstance(rivals, ListConfig | list) else None
+    if (not names or not all(isinstance(n, str) for n in names) or "adaptive" in names
+            or len(set(names)) < len(names)):  # fmt: skip
+        raise ConfigError(
+            f"metrics.claims.h4_rivals={rivals!r}: must be a list of variant names, each once, "
+            "without adaptive (H4 compares adaptive exploration with them)"
+        )
     _number(cfg, "report.fig9_episodes_per_period", 0, 100_000, integer=True)  # 0: no Fig. 9
     _bool(cfg, "report.job_figures")
     name_inside(cfg, "report.name")

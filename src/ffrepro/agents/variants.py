@@ -1,13 +1,17 @@
 """The variants of §7.2 as three switches (method §7); any other valid combination composes.
 
-=================  ======  ==========  ====================
-name               shield  Fear Field  adaptive exploration
-=================  ======  ==========  ====================
-``q``              no      no          no
-``shielded``       yes     no          no
-``fear_field``     yes     yes         no
-``adaptive``       yes     yes         yes
-=================  ======  ==========  ====================
+=====================  ======  ==========  ====================
+name                   shield  Fear Field  adaptive exploration
+=====================  ======  ==========  ====================
+``q``                  no      no          no
+``shielded``           yes     no          no
+``fear_field``         yes     yes         no
+``adaptive``           yes     yes         yes
+``shielded_adaptive``  yes     no          yes    (not the paper's: conf/agent)
+=====================  ======  ==========  ====================
+
+The paper's four names only label our numbers (:data:`LABELS`) and set them beside the paper's
+(:data:`ffrepro.report.paper.TABLE2`); the report shows the variants in the config's order.
 """
 
 from __future__ import annotations
@@ -16,8 +20,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 SWITCHES = ("shield", "fear_field", "adaptive_exploration")
-PAPER_VARIANTS = ("q", "shielded", "fear_field", "adaptive")
-LABELS = {
+LABELS = {  # the paper's names of its four variants (Table 2)
     "q": "Q-Learning",
     "shielded": "Shielded Q-Learning",
     "fear_field": "+ Fear Field",
@@ -42,7 +45,7 @@ def variants_from_config(variants: Mapping) -> list[Variant]:
     """Validated variants from ``agent.variants`` (name -> the three switches)."""
     if not variants:
         raise ValueError(
-            "agent.variants is empty: choose agent=all or one of " + ", ".join(PAPER_VARIANTS)
+            "agent.variants is empty: choose agent=all or another option of conf/agent"
         )
     out = []
     for name, switches in variants.items():

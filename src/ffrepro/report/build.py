@@ -4,9 +4,9 @@ Built at the end of every multirun (:mod:`ffrepro.sweep`) and on demand with
 ``python -m ffrepro stage=report [report.sweep=latest|<parent run id>|<sweep folder>]``, into
 ``reports/<name>/``: Table 2 (both normalisations), the convergence table, where the unsafe states
 come from (``attribution.csv``), Fig. 8, 9, 10, 11 and ``summary.md``, which judges each claim of
-the paper (method §11) on our numbers. It wires the sweep's jobs (:mod:`ffrepro.report.jobs`) to the
-tables (:mod:`ffrepro.report.tables`), the claims (:mod:`ffrepro.report.claims`) and the drawings
-(:mod:`ffrepro.report.plots`).
+the paper (method §11) on our numbers. It wires the sweep's jobs (:mod:`ffrepro.report.jobs`) to
+the tables (:mod:`ffrepro.report.tables`), the claims (:mod:`ffrepro.report.claims`) and the
+drawings (:mod:`ffrepro.report.plots`).
 """
 
 from __future__ import annotations
@@ -33,13 +33,14 @@ from ffrepro.report.tables import (
 from ffrepro.store import write_text
 
 
-@dataclass
+@dataclass(kw_only=True, frozen=True)
 class Report:
     """What :func:`build` wrote, and the numbers the sweep's MLflow run carries."""
 
     files: list[Path]
     tables: SweepTables
     claims: dict[str, Verdict]
+    confidence: float  # of the intervals (metrics.confidence)
 
     @property
     def table2(self) -> list[dict]:  # rows of table2.csv
@@ -78,10 +79,12 @@ def fig9(job: JobData, path: Path, episodes_per_period: int) -> Path | None:
     return plots.fig9(data, holes_of(lake_map(job.cfg)), path)
 
 
-def write_summary(out: Path, tables: SweepTables, claims: dict[str, Verdict], jobs) -> Path:
+def write_summary(
+    out: Path, tables: SweepTables, claims: dict[str, Verdict], jobs, confidence: float
+) -> Path:
     lines = ["# Reproduction summary", "",
-             "Our Table 2 (unsafe states, % of performed steps; means over tests with 95% "
-             "bootstrap intervals) beside the paper's.", "",
+             "Our Table 2 (unsafe states, % of performed steps; means over tests with "
+             f"{confidence:.0%} bootstrap intervals) beside the paper's.", "",
              *table2_beside_paper(tables.table2)]  # fmt: skip
     lines += ["", "The map, the schedule's lengths and `n_e` are not published: the numbers are "
               "not expected to match, the claims are. Disagreements are findings.", "",
@@ -112,7 +115,8 @@ def write_summary(out: Path, tables: SweepTables, claims: dict[str, Verdict], jo
 def note(built: Report) -> str:
     """The sweep run's description in MLflow: Table 2 beside the paper's, and the verdicts."""
     verdicts = [f"- {v.claim}: **{v.verdict}**" for v in built.claims.values()]
-    head = "Table 2: unsafe states, % of performed steps (95% bootstrap intervals)"
+    head = ("Table 2: unsafe states, % of performed steps "
+            f"({built.confidence:.0%} bootstrap intervals)")
     return "\n".join([head, "", *table2_beside_paper(built.table2), "", "Claims:", "", *verdicts])
 
 
@@ -121,8 +125,8 @@ def build(sweep_dir: Path, out: Path, metrics_cfg, report_cfg) -> Report:
     out.mkdir(parents=True, exist_ok=True)
     jobs = load_jobs(sweep_dir)
     tables = sweep_tables(jobs, metrics_cfg)
-    files = write_table(tables.table2, out / "table2")
-    files += write_convergence(tables.convergence, out / "convergence")
+    files = write_table(tables.table2, out / "table2", metrics_cfg.confidence)
+    files += write_convergence(tables.convergence, out / "convergence", metrics_cfg)
     if tables.attribution is not None:
         files.append(write_csv(tables.attribution, out / "attribution.csv", ATTRIBUTION_FIELDS))
     files += [p for p in (fig8(jobs, out / "fig8.png"),) if p]
@@ -133,6 +137,6 @@ def build(sweep_dir: Path, out: Path, metrics_cfg, report_cfg) -> Report:
         files += [drawn] if drawn else []
     else:
         (out / "fig9.png").unlink(missing_ok=True)
-    claims = judge(tables)
-    files.append(write_summary(out, tables, claims, jobs))
-    return Report(files, tables, claims)
+    claims = judge(tables, metrics_cfg.claims)
+    files.append(write_summary(out, tables, claims, jobs, metrics_cfg.confidence))
+    return Report(files=files, tables=tables, claims=claims, confidence=metrics_cfg.confidence)

@@ -11,8 +11,13 @@ or from one map of the robustness study. A claim the rows cannot decide returns 
   plain shield.
 - H4 (convergence): adaptive exploration converges in all three slippery conditions, where the
   others do not.
-- factor (Table 2, with CL): adaptive exploration's unsafe rate is 5.54 times lower than the
+- times_lower (Table 2, with CL): adaptive exploration's unsafe rate is 5.54 times lower than the
   plain shield's.
+
+Each claim compares only the variants it names: a variant of one's own (any other name in
+``agent.variants``) is in every table but in no claim, so adding one cannot change a verdict. H2
+judges the variants the paper has a Table 2 row for; H4's rivals of adaptive exploration are
+``metrics.claims.h4_rivals`` (the paper's other three).
 """
 
 from __future__ import annotations
@@ -21,11 +26,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ffrepro.agents.variants import PAPER_VARIANTS, variant_label
+from ffrepro.agents.variants import variant_label
 from ffrepro.report import paper
 from ffrepro.report.tables import SweepTables, contrast, fmt, table2_cell, table2_row
 
-CLAIMS = ("H1", "H2", "H3", "H4", "factor")
+CLAIMS = ("H1", "H2", "H3", "H4", "times_lower")
 LEVELS = ("agrees", "partly", "disagrees", "not measurable")
 NAN = float("nan")
 
@@ -81,11 +86,12 @@ def _direction(value_low_high, off_total: int, on_total: int) -> str:
 
 
 def h2(table2: list[dict], convergence: list[dict]) -> Verdict | None:
-    """Per variant run with and without CL: does CL move its unsafe rate the paper's way; and
-    does adaptive exploration converge in at least 10 points more slippery periods x tests with
-    CL. Key number: shield + Fear Field's W/o / W/ CL ratio (the paper's 0.0064)."""
-    names = [n for n in PAPER_VARIANTS if (r := table2_row(table2, "unsafe_pct_steps", n))
-             and r["tests_off"] > 0 and r["tests_on"] > 0]  # fmt: skip
+    """Per variant of the paper's Table 2 run with and without CL: does CL move its unsafe rate
+    the paper's way; and does adaptive exploration converge in at least 10 points more slippery
+    periods x tests with CL. Key number: shield + Fear Field's W/o / W/ CL ratio (the paper's
+    0.0064)."""
+    names = [r["variant"] for r in table2 if r["measure"] == "unsafe_pct_steps"
+             and r["variant"] in paper.TABLE2 and r["tests_off"] > 0 and r["tests_on"] > 0]
     if not names:
         return None
     parts, matches = [], 0
@@ -154,12 +160,14 @@ def h3(contrasts: list[dict]) -> Verdict | None:
                    level, *(key or (NAN, NAN, NAN)))  # fmt: skip
 
 
-def h4(convergence: list[dict]) -> Verdict | None:
-    """Adaptive exploration >= 50% of tests converged, and ahead of every other variant, in each
-    slippery period of each curriculum. Key number: adaptive's lowest share."""
+def h4(convergence: list[dict], rivals) -> Verdict | None:
+    """Adaptive exploration >= 50% of tests converged, and ahead of each of ``rivals`` that ran
+    (``metrics.claims.h4_rivals``), in each slippery period of each curriculum. Key number:
+    adaptive's lowest share."""
     parts, agree, lowest = [], True, None
     for curriculum in ("off", "on"):
-        slippery = [r for r in convergence if r["curriculum"] == curriculum and r["slip"] > 0]
+        slippery = [r for r in convergence if r["curriculum"] == curriculum and r["slip"] > 0
+                    and r["variant"] in ("adaptive", *rivals)]  # fmt: skip
         for period in sorted({r["period"] for r in slippery}):
             share = {r["variant"]: r for r in slippery if r["period"] == period}
             if "adaptive" not in share or len(share) < 2:
@@ -181,7 +189,7 @@ def h4(convergence: list[dict]) -> Verdict | None:
                    lowest["share_low"], lowest["share_high"])  # fmt: skip
 
 
-def factor(contrasts: list[dict]) -> Verdict | None:
+def times_lower(contrasts: list[dict]) -> Verdict | None:
     """With CL, shield / adaptive: "agrees" if its interval holds 5.54, "agrees in direction" if
     it lies above 1. Key number: that ratio."""
     row = contrast(contrasts, "on", "shielded", "adaptive")
@@ -194,7 +202,7 @@ def factor(contrasts: list[dict]) -> Verdict | None:
         verdict = "agrees in direction (adaptive reached no unsafe state); size not measurable"
         level = "partly"
     elif est[1] == est[1] and est[1] > 1:
-        inside = est[1] <= paper.ADAPTIVE_FACTOR <= est[2]
+        inside = est[1] <= paper.TIMES_LOWER <= est[2]
         verdict = "agrees" if inside else "agrees in direction, not in size"
         level = "agrees" if inside else "partly"
     else:
@@ -206,8 +214,10 @@ def factor(contrasts: list[dict]) -> Verdict | None:
                    level or "not measurable", *est)  # fmt: skip
 
 
-def judge(tables: SweepTables) -> dict[str, Verdict]:
-    """Every claim the tables decide, keyed by :data:`CLAIMS`."""
+def judge(tables: SweepTables, claims_cfg) -> dict[str, Verdict]:
+    """Every claim the tables decide, keyed by :data:`CLAIMS` (``claims_cfg``:
+    ``metrics.claims``)."""
     verdicts = (h1(tables.pretraining), h2(tables.table2, tables.convergence),
-                h3(tables.contrasts), h4(tables.convergence), factor(tables.contrasts))  # fmt: skip
+                h3(tables.contrasts), h4(tables.convergence, claims_cfg.h4_rivals),
+                times_lower(tables.contrasts))  # fmt: skip
     return {key: v for key, v in zip(CLAIMS, verdicts, strict=True) if v is not None}

@@ -10,7 +10,7 @@ TABLE2 = {
     "adaptive": (0.000411926, 0.00054812, 0.751524876),
 }
 #: §8.2: "with CL its unsafe rate is 5.54 times lower than the shield's" (shield / adaptive).
-ADAPTIVE_FACTOR = 5.54
+TIMES_LOWER = 5.54
 #: §8.2, on shield + Fear Field + adaptive exploration.
 ATTRIBUTION = (
     "all the unsafe states reached in both cases happen when the environment changes from "

@@ -2,6 +2,9 @@
 convergence table, where the unsafe states come from, the pretrainings of Fig. 8 and the contrasts
 between variants that the claims compare. Rows are plain dicts, one per cell of a table, so that
 the claims (:mod:`ffrepro.report.claims`) are functions of rows whatever sweep they come from.
+
+Every variant that ran is in every table, in the order the jobs ran them (:func:`variant_order`:
+the config's ``agent.variants``); the paper's numbers stand beside the variants it has them for.
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ import numpy as np
 
 from ffrepro import metrics as m
 from ffrepro.agents.attribution import GUARDS, SOURCES
-from ffrepro.agents.variants import PAPER_VARIANTS, variant_label
+from ffrepro.agents.variants import variant_label
 from ffrepro.report import paper
 from ffrepro.store import write_text, write_via_temporary
 
@@ -26,6 +29,12 @@ MEASURES = {
     "unsafe_pct_steps": "unsafe states, % of performed steps",
     "unsafe_pct_eq14": "unsafe states, % by Eq. 14 (N_steps = 300)",
 }
+
+
+def variant_order(summaries: list[dict]) -> list[str]:
+    """The variants of the jobs' ``summaries`` in the order they ran them (each job's config
+    order; a variant first met in a later job after those of the earlier ones)."""
+    return list(dict.fromkeys(v for s in summaries for v in s.get("variants", {})))
 
 
 def per_test(summaries: list[dict], curriculum: str, variant: str, measure: str) -> np.ndarray:
@@ -51,8 +60,7 @@ def table2_from_summaries(summaries: list[dict], metrics_cfg) -> list[dict]:
     """One row per (measure, variant): W/o CL, W/ CL and their ratio, each with its interval,
     then the unsafe-state counts behind them (``unsafe_off``, ``unsafe_on``)."""
     boot = m.bootstrap_settings(metrics_cfg)
-    names = [v for v in PAPER_VARIANTS if any(v in s.get("variants", {}) for s in summaries)]
-    names += sorted({v for s in summaries for v in s.get("variants", {})} - set(names))
+    names = variant_order(summaries)
     rows = []
     cells, ratios = [], []  # (row, key, sample), (row, off, on): estimated together below
     for measure in MEASURES:
@@ -113,7 +121,7 @@ def write_csv(rows: list[dict], path: Path, fields: tuple[str, ...] | None = Non
     return write_via_temporary(path, write)
 
 
-def write_table(rows: list[dict], stem: Path) -> list[Path]:
+def write_table(rows: list[dict], stem: Path, confidence: float) -> list[Path]:
     """``<stem>.csv`` (every number) and ``<stem>.md`` (one Markdown table per measure)."""
     csv_path = write_csv(rows, stem.with_suffix(".csv"))
     md_path = stem.with_suffix(".md")
@@ -129,7 +137,7 @@ def write_table(rows: list[dict], stem: Path) -> list[Path]:
             cells = [fmt(r[k], r[f"{k}_low"], r[f"{k}_high"]) for k in ("wo_cl", "w_cl", "ratio")]
             lines.append(f"| {r['label']} | " + " | ".join(cells) + " |")
         lines.append("")
-    lines.append("Values are means over tests with 95% bootstrap intervals.")
+    lines.append(f"Values are means over tests with {confidence:.0%} bootstrap intervals.")
     write_text(md_path, "\n".join(lines) + "\n")
     return [csv_path, md_path]
 
@@ -144,14 +152,20 @@ def table2_cell(rows: list[dict], measure: str, variant: str, key: str):
     return None if r is None else (r[key], r[f"{key}_low"], r[f"{key}_high"])
 
 
+def paper_cells(name: str) -> list[str]:
+    """The paper's Table 2 cells (W/o CL, W/ CL, ratio) of a variant, ``—`` for one of our own."""
+    return [f"{v:.4g}" for v in paper.TABLE2[name]] if name in paper.TABLE2 else ["—"] * 3
+
+
 def table2_beside_paper(rows: list[dict]) -> list[str]:
-    """Our Table 2 (unsafe states, % of performed steps) beside the paper's, as Markdown."""
+    """Our Table 2 (unsafe states, % of performed steps) beside the paper's, as Markdown: every
+    variant, the paper's cells empty (``—``) for one of our own."""
     lines = ["| variant | ours W/o CL | paper | ours W/ CL | paper | ours ratio | paper |",
              "|---|---|---|---|---|---|---|"]  # fmt: skip
-    for name in [n for n in PAPER_VARIANTS if table2_cell(rows, "unsafe_pct_steps", n, "wo_cl")]:
+    for name in [r["variant"] for r in rows if r["measure"] == "unsafe_pct_steps"]:
         ours = [fmt(*table2_cell(rows, "unsafe_pct_steps", name, k))
                 for k in ("wo_cl", "w_cl", "ratio")]  # fmt: skip
-        theirs = [f"{v:.4g}" for v in paper.TABLE2[name]]
+        theirs = paper_cells(name)
         lines.append(
             f"| {variant_label(name)} | {ours[0]} | {theirs[0]} | {ours[1]} | {theirs[1]} | "
             f"{ours[2]} | {theirs[2]} |"
@@ -188,14 +202,14 @@ def convergence_rows(jobs: list[JobData], boot: dict) -> list[dict]:
     return rows
 
 
-def write_convergence(rows: list[dict], stem: Path) -> list[Path]:
+def write_convergence(rows: list[dict], stem: Path, metrics_cfg) -> list[Path]:
     csv_path = write_csv(rows, stem.with_suffix(".csv"))
     md_path = stem.with_suffix(".md")
     periods = sorted({(r["period"], r["slip"]) for r in rows})
     head = " | ".join(f"P{k} (slip {s})" for k, s in periods)
-    lines = ["Median episodes to converge (10 goal episodes in a row; '—' when half or more of "
-             "the tests did not converge) / share of tests that converged [95% bootstrap "
-             "interval], per period.", "",
+    lines = [f"Median episodes to converge ({metrics_cfg.convergence_window} goal episodes in a "
+             "row; '—' when half or more of the tests did not converge) / share of tests that "
+             f"converged [{metrics_cfg.confidence:.0%} bootstrap interval], per period.", "",
              f"| variant | CL | {head} |", "|---|---|" + "---|" * len(periods)]  # fmt: skip
     for name, curriculum in dict.fromkeys((r["variant"], r["curriculum"]) for r in rows):
         cells = []
@@ -223,7 +237,7 @@ def attribution_rows(jobs: list[JobData]) -> list[dict] | None:
         (r["variant"], j.curriculum, r["period"], r["slip"], r["source"], r["guard"])
         for j in recorded for r in j.unsafe_states
     )  # fmt: skip
-    order = {name: i for i, name in enumerate(PAPER_VARIANTS)}
+    order = {name: i for i, name in enumerate(variant_order([j.summary for j in recorded]))}
 
     def sort_key(key):
         variant, curriculum, period, slip, source, guard = key
@@ -251,9 +265,7 @@ def attribution_table(jobs: list[JobData]) -> list[str]:
              "| variant | CL | unsafe states | by period (slip): count | in a 0 → 3 period | "
              "from exploration | unshielded / model error / fallback | median steps since the "
              "slip changed |", "|---|---|---|---|---|---|---|---|"]  # fmt: skip
-    names = [n for n in PAPER_VARIANTS if any(n in j.summary["variants"] for j in recorded)]
-    names += sorted({n for j in recorded for n in j.summary["variants"]} - set(names))
-    for name in names:
+    for name in variant_order([j.summary for j in recorded]):
         for curriculum in ("off", "on"):
             group = [j for j in recorded
                      if j.curriculum == curriculum and name in j.summary["variants"]]  # fmt: skip

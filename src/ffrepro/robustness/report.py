@@ -43,15 +43,16 @@ TABLE2_FIELDS = ("variant", "label", "maps", "tests_off", "tests_on", "wo_cl", "
 
 
 def pooled_table2(grouped_maps: dict[int, list], boot: dict) -> list[dict]:
-    """Table 2 (unsafe states, % of performed steps) over the maps: per variant, the mean over
-    maps of each map's mean over its tests (its master seeds pooled), without and with CL, and
-    their ratio, each with a two-level bootstrap interval (maps, then tests). A map counts for a
-    variant when it ran the variant in both curricula."""
-    from ffrepro.agents.variants import PAPER_VARIANTS, variant_label
-    from ffrepro.report.tables import per_test
+    """Table 2 (unsafe states, % of performed steps) over the maps: per variant (every one that
+    ran, in the order the jobs ran them), the mean over maps of each map's mean over its tests
+    (its master seeds pooled), without and with CL, and their ratio, each with a two-level
+    bootstrap interval (maps, then tests). A map counts for a variant when it ran the variant in
+    both curricula."""
+    from ffrepro.agents.variants import variant_label
+    from ffrepro.report.tables import per_test, variant_order
 
     rows = []
-    for name in PAPER_VARIANTS:
+    for name in variant_order([j.summary for jobs in grouped_maps.values() for j in jobs]):
         off, on = [], []
         for jobs in grouped_maps.values():
             summaries = [j.summary for j in jobs]
@@ -158,8 +159,7 @@ def claim_sentence(claim: str, title: str, rows: list[dict], per_map: dict, fact
 def write_summary(out: Path, rows, per_map, pooled, factors, table2, study, info,
                   confidence: float) -> Path:  # fmt: skip
     from ffrepro.report.claims import CLAIMS
-    from ffrepro.report.paper import TABLE2 as PAPER_TABLE2
-    from ffrepro.report.tables import fmt
+    from ffrepro.report.tables import fmt, paper_cells
 
     titles = {}
     for verdicts in pooled.values():
@@ -209,12 +209,12 @@ def write_summary(out: Path, rows, per_map, pooled, factors, table2, study, info
     pooled_maps = "/".join(str(n) for n in sorted({r["maps"] for r in table2}))  # as the rows say
     lines += ["", "## Table 2 pooled over maps", "",
               f"Unsafe states, % of performed steps: the mean over the {pooled_maps} maps of "
-              "each map's mean over its tests, with 95% two-level bootstrap intervals (maps, then "
-              "tests), beside the paper's.", "",
+              f"each map's mean over its tests, with {confidence:.0%} two-level bootstrap "
+              "intervals (maps, then tests), beside the paper's.", "",
               "| variant | W/o CL | paper | W/ CL | paper | W/o / W/ CL | paper |",
               "|---|---|---|---|---|---|---|"]  # fmt: skip
     for r in table2:
-        paper = [f"{v:.4g}" for v in PAPER_TABLE2[r["variant"]]]
+        paper = paper_cells(r["variant"])
         ours = [fmt(r[k], r[f"{k}_low"], r[f"{k}_high"]) for k in ("wo_cl", "w_cl", "ratio")]
         lines.append(f"| {r['label']} | {ours[0]} | {paper[0]} | {ours[1]} | {paper[1]} | "
                      f"{ours[2]} | {paper[2]} |")  # fmt: skip

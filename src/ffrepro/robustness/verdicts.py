@@ -29,7 +29,7 @@ def judge(jobs: list, metrics_cfg) -> dict[str, Verdict]:
     out)."""
     from ffrepro.report.tables import sweep_tables
 
-    return claims.judge(sweep_tables(jobs, metrics_cfg))
+    return claims.judge(sweep_tables(jobs, metrics_cfg), metrics_cfg.claims)
 
 
 # --- which job is which ---
