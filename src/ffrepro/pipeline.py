@@ -4,7 +4,8 @@
 earlier ones stored (:mod:`ffrepro.store`): ``runtime`` pretrains only on a cache miss, ``metrics``
 and ``figures`` need the runtime results of the same config. Each step returns its part of the
 job's summary.json and what to log (:class:`ffrepro.tracking.Logged`); only
-:mod:`ffrepro.tracking` talks to MLflow.
+:mod:`ffrepro.tracking` talks to MLflow, and only :mod:`ffrepro.report.jobs` writes the files of
+the job's folder that the report reads.
 """
 
 from __future__ import annotations

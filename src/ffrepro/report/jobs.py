@@ -4,9 +4,10 @@ Each job folder holds ``config.yaml``, ``versions.json``, ``map.txt``, ``summary
 per-variant summaries and per-test values) and ``summary.txt``, ``unsafe_states.csv``,
 ``curves.npz`` (``<variant>|<metric>``: its per-episode series), ``fig8.npz`` (``visits|<form>``
 and ``success|<form>`` per dense-reward form pretrained) and, in the curriculum-on job,
-``fig9.npz`` (Fig. 9's trace). This module is the only one that writes or reads them; the
-records read back are keyword-only, so that a field added with a default reaches every copy. A
-damaged array file is set aside and computed again from the store.
+``fig9.npz`` (Fig. 9's trace). This module is the only one that writes or reads them (the metrics
+stage's ``episodes_mean.csv`` is for MLflow, never read back); the records read back are
+keyword-only, so that a field added with a default reaches every copy. A damaged array file is set
+aside and computed again from the store.
 """
 
 from __future__ import annotations
