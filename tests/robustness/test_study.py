@@ -11,7 +11,7 @@ import pytest
 from ffrepro.report.claims import Verdict
 from ffrepro.report.jobs import JobData
 from ffrepro.robustness import callback, grid, verdicts
-from ffrepro.robustness.report import claim_sentence
+from ffrepro.robustness.report import claim_sentence, pooled_table2
 from test_pipeline import ffrepro  # the CLI in a subprocess
 
 # --- the grid ---
@@ -144,6 +144,22 @@ def job_data(curriculum, variants, folder="j"):
     return JobData(folder=Path(folder), summary=summary, cfg=None,
                    curves={n: folder for n in variants}, pretraining={"none": folder},
                    unsafe_states=unsafe)  # fmt: skip
+
+
+def test_the_pooled_table2_has_every_variant_in_the_order_the_jobs_ran_them(sweep_job):
+    """A variant of one's own (agent=[all,shielded_adaptive]) after the paper's four; a variant
+    that one map ran in one curriculum only is counted on the other map alone."""
+    five = ["q", "shielded", "fear_field", "adaptive", "shielded_adaptive"]
+    grouped = {k: [sweep_job(f"{k}{c}", five, curriculum=c, unsafe={"shielded_adaptive": k})
+                   for c in ("off", "on")] for k in (1, 2)}  # fmt: skip
+    del grouped[2][1].summary["variants"]["q"]
+    rows = pooled_table2(grouped, {"resamples": 50, "confidence": 0.95, "seed": 0})
+    assert [(r["variant"], r["label"], r["maps"]) for r in rows] == [
+        ("q", "Q-Learning", 1), ("shielded", "Shielded Q-Learning", 2),
+        ("fear_field", "+ Fear Field", 2), ("adaptive", "+ Fear Field + Adaptive exploration", 2),
+        ("shielded_adaptive", "shielded_adaptive", 2)]  # fmt: skip
+    ours = rows[-1]  # map k: k of 1000 steps in test 0 of 2, in both curricula
+    assert ours["wo_cl"] == pytest.approx((0.0005 + 0.001) / 2) and ours["ratio"] == 1.0
 
 
 def test_a_level_that_ran_some_variants_is_completed_with_the_defaults_others():
