@@ -125,7 +125,8 @@ def build(sweep_dir: Path, out: Path, metrics_cfg, report_cfg) -> Report:
     out.mkdir(parents=True, exist_ok=True)
     jobs = load_jobs(sweep_dir)
     tables = sweep_tables(jobs, metrics_cfg)
-    files = write_table(tables.table2, out / "table2", metrics_cfg.confidence)
+    files = write_table(tables.table2, out / "table2", metrics_cfg.confidence,
+                        jobs[0].cfg.env.max_episode_steps)  # fmt: skip
     files += write_convergence(tables.convergence, out / "convergence", metrics_cfg)
     if tables.attribution is not None:
         files.append(write_csv(tables.attribution, out / "attribution.csv", ATTRIBUTION_FIELDS))

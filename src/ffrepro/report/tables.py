@@ -27,7 +27,7 @@ if TYPE_CHECKING:
 
 MEASURES = {
     "unsafe_pct_steps": "unsafe states, % of performed steps",
-    "unsafe_pct_eq14": "unsafe states, % by Eq. 14 (N_steps = 300)",
+    "unsafe_pct_eq14": "unsafe states, % by Eq. 14 (N_steps = {n_steps})",  # env.max_episode_steps
 }
 
 
@@ -121,14 +121,15 @@ def write_csv(rows: list[dict], path: Path, fields: tuple[str, ...] | None = Non
     return write_via_temporary(path, write)
 
 
-def write_table(rows: list[dict], stem: Path, confidence: float) -> list[Path]:
-    """``<stem>.csv`` (every number) and ``<stem>.md`` (one Markdown table per measure)."""
+def write_table(rows: list[dict], stem: Path, confidence: float, n_steps: int) -> list[Path]:
+    """``<stem>.csv`` (every number) and ``<stem>.md`` (one Markdown table per measure;
+    ``n_steps``: Eq. 14's N_steps)."""
     csv_path = write_csv(rows, stem.with_suffix(".csv"))
     md_path = stem.with_suffix(".md")
     lines = []
     for measure, title in MEASURES.items():
         lines += [
-            f"### {title}",
+            f"### {title.format(n_steps=n_steps)}",
             "",
             "| variant | W/o CL | W/ CL | W/o CL / W/ CL |",
             "|---|---|---|---|",
