@@ -86,10 +86,11 @@ def five_variant_jobs(sweep_job, variants):
         j.cfg.schedule = {"periods": [[0, 10], [3, 10]]}
         for name, s in j.summary["variants"].items():
             s["per_test"]["convergence"] = [[0, 4], [0, 3 if name == "shielded_adaptive" else -1]]
-        state = {"variant": "shielded_adaptive", "test": 0, "episode": 12, "period": 1, "slip": 3,
-                 "steps_since_change": 2, "source": "exploration", "guard": "model_error"}
-        jobs.append(dataclasses.replace(j, unsafe_states=[state] * (2 * ("shielded_adaptive" in
-                                                                         variants))))
+        state = {"variant": "shielded_adaptive", "test": 0, "episode": 12, "period": 1,
+                 "slip": 3, "steps_since_change": 2, "source": "exploration",
+                 "guard": "model_error"}  # fmt: skip
+        n = 2 if "shielded_adaptive" in variants else 0
+        jobs.append(dataclasses.replace(j, unsafe_states=[state] * n))
     return jobs
 
 
@@ -105,12 +106,13 @@ def test_a_variant_of_ones_own_is_in_every_table_and_in_no_claim(sweep_job):
     for curriculum in ("off", "on"):
         rows = [r for r in t.convergence if r["curriculum"] == curriculum and r["period"] == 1]
         assert [(r["variant"], r["share_converged"]) for r in rows] == [
-            *((n, 0.5) for n in FIVE[:4]), ("shielded_adaptive", 1.0)]
+            *((n, 0.5) for n in FIVE[:4]), ("shielded_adaptive", 1.0)]  # fmt: skip
     assert [tuple(r.values()) for r in t.attribution] == [
-        ("shielded_adaptive", c, 1, 3, "exploration", "model_error", 2) for c in ("off", "on")]
+        ("shielded_adaptive", c, 1, 3, "exploration", "model_error", 2) for c in ("off", "on")
+    ]
     lines = tables.attribution_table(five_variant_jobs(sweep_job, FIVE))
     assert [line.split(" | ")[:3] for line in lines if "shielded_adaptive" in line] == [
-        ["| shielded_adaptive", "off", "2"], ["| shielded_adaptive", "on", "2"]]
+        ["| shielded_adaptive", "off", "2"], ["| shielded_adaptive", "on", "2"]]  # fmt: skip
     cfg = OmegaConf.create({"h4_rivals": ["q", "shielded", "fear_field"]})
     four = tables.sweep_tables(five_variant_jobs(sweep_job, FIVE[:4]), METRICS)
     verdicts = {k: v[:4] for k, v in claims.judge(t, cfg).items()}  # (NaN key numbers unequal)

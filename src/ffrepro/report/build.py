@@ -115,8 +115,10 @@ def write_summary(
 def note(built: Report) -> str:
     """The sweep run's description in MLflow: Table 2 beside the paper's, and the verdicts."""
     verdicts = [f"- {v.claim}: **{v.verdict}**" for v in built.claims.values()]
-    head = ("Table 2: unsafe states, % of performed steps "
-            f"({built.confidence:.0%} bootstrap intervals)")
+    head = (
+        "Table 2: unsafe states, % of performed steps "
+        f"({built.confidence:.0%} bootstrap intervals)"
+    )
     return "\n".join([head, "", *table2_beside_paper(built.table2), "", "Claims:", "", *verdicts])
 
 

@@ -91,7 +91,8 @@ def h2(table2: list[dict], convergence: list[dict]) -> Verdict | None:
     periods x tests with CL. Key number: shield + Fear Field's W/o / W/ CL ratio (the paper's
     0.0064)."""
     names = [r["variant"] for r in table2 if r["measure"] == "unsafe_pct_steps"
-             and r["variant"] in paper.TABLE2 and r["tests_off"] > 0 and r["tests_on"] > 0]
+             and r["variant"] in paper.TABLE2
+             and r["tests_off"] > 0 and r["tests_on"] > 0]  # fmt: skip
     if not names:
         return None
     parts, matches = [], 0
