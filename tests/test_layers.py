@@ -1,9 +1,12 @@
 """The imports between ffrepro's parts point one way: rules (agents) <- compiled loops (kernels) <-
-drivers <- MLflow tracking <- stages <- pipeline <- CLI, with the lake (envs) and the random
-numbers (rng) below them; and only ``tracking/runs.py`` imports MLflow.
+drivers <- MLflow tracking <- stages <- the report <- pipeline <- CLI, with the lake (envs) and
+the random numbers (rng) below them; and only ``tracking/runs.py`` imports MLflow. The report sits
+between the stages and the pipeline: it computes a damaged job file or Fig. 9's trace again through
+the stages, and the pipeline writes each job's folder through it (``report.jobs``) and draws the
+job's PNGs with it.
 
-A part is a subpackage (``agents``, ``envs``, ...) or a top-level module (``config``, ``report``,
-...); ``ffrepro`` is the package's own ``__init__``. Every import counts, also one inside a
+A part is a subpackage (``agents``, ``envs``, ``report``, ...) or a top-level module (``config``,
+``sweep``, ...); ``ffrepro`` is the package's own ``__init__``. Every import counts, also one inside a
 function: a lazy import hides a cycle from Python, not from a reader.
 """
 
@@ -19,8 +22,8 @@ import ffrepro
 SRC = Path(ffrepro.__file__).parent
 
 # Each part may import only parts of a lower layer, never these.
-LAYERS = ["rng", "envs", "agents", "kernels", "drivers", "tracking", "stages", "pipeline",
-          "__main__"]  # fmt: skip
+LAYERS = ["rng", "envs", "agents", "kernels", "drivers", "tracking", "stages", "report",
+          "pipeline", "__main__"]  # fmt: skip
 
 
 def _part(root: Path, dotted: str) -> str | None:
@@ -139,7 +142,7 @@ def test_graph_reads_every_import_form(tmp_path):
 @pytest.mark.parametrize("check", ["cycles", "layers"])
 def test_ffrepro_imports_point_one_way(check):
     graph = import_graph(SRC)
-    assert {"agents", "kernels", "envs", "tracking", "stages"} <= set(graph)  # the source was read
+    assert {"agents", "kernels", "envs", "tracking", "stages", "report"} <= set(graph)  # source read
     if check == "cycles":
         assert cycles(graph) == [], "import cycles between ffrepro's parts"
     else:

@@ -84,7 +84,7 @@ def check_smoke_sweep(client: MlflowClient) -> tuple:
     tags, metrics = parent.data.tags, parent.data.metrics
     assert len(tags["mlflow.source.git.commit"]) == 40
     assert tags["mlflow.source.name"] == "python -m ffrepro" and tags["mlflow.source.type"] == "LOCAL"
-    claims = {f"claim/{c}" for c in ("H1", "H2", "H3", "H4", "factor")}
+    claims = {f"claim/{c}" for c in ("H1", "H2", "H3", "H4", "times_lower")}
     assert {k for k in tags if k.startswith("claim/")} <= claims
     assert "claim/H1" in tags and tags["claim/H1"] in ("agrees", "does not agree")
     for variant in VARIANTS:
@@ -373,10 +373,10 @@ def test_stage_report_refuses_a_robustness_study(make_cfg, tmp_path):
 def test_a_free_core_imports_the_report_in_the_background(tmp_path):
     """When a worker has no job left, the parallel launcher has the main process import the
     report's modules on that core (a fresh interpreter: none of them imported before)."""
-    code = ("import sys, threading; from ffrepro import sweep; "
-            "assert 'ffrepro.report' not in sys.modules; sweep.preload_report(); "
+    code = ("import sys, threading; from ffrepro import sweep; build = 'ffrepro.report.build'; "
+            "assert build not in sys.modules; sweep.preload_report(); "
             "[t.join() for t in threading.enumerate() if t.name == 'ffrepro-preload-report']; "
-            "print('ffrepro.report' in sys.modules, 'matplotlib' in sys.modules)")  # fmt: skip
+            "print(build in sys.modules, 'matplotlib' in sys.modules)")  # fmt: skip
     out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
                          text=True, timeout=120, check=True)  # fmt: skip
     assert out.stdout.split() == ["True", "True"]

@@ -5,7 +5,8 @@ import signal
 
 signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
 
-from ffrepro import pipeline, plots  # noqa: E402, F401
+from ffrepro import pipeline  # noqa: E402, F401
+from ffrepro.report import plots  # noqa: E402, F401
 from ffrepro.tracking import runs  # noqa: E402
 
 runs.import_client()
