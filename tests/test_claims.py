@@ -3,7 +3,6 @@
 import math
 
 import pytest
-
 from omegaconf import OmegaConf
 
 from ffrepro.report import claims

@@ -23,10 +23,10 @@ import pytest
 from omegaconf import OmegaConf
 
 from ffrepro import folders
-from ffrepro.tracking import runs as tracking
 from ffrepro.config import ConfigError, check_paths, declared_keys, validate
 from ffrepro.envs.maps import MapError, load_map, save_map, to_desc
 from ffrepro.store import CHECKSUM, Damaged, Store, read_npz, write_npz
+from ffrepro.tracking import runs as tracking
 
 TINY = ["experiment=smoke", "agent=shielded", "tests=1", "curriculum=on"]
 

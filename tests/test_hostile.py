@@ -18,11 +18,11 @@ from hypothesis import strategies as st
 from omegaconf import OmegaConf
 
 from ffrepro import config, memory
-from ffrepro.tracking import reaping, records, runs
 from ffrepro.config import ConfigError, check_paths, validate
 from ffrepro.envs.maps import MapError, load_map
 from ffrepro.store import NotFinite, finite
 from ffrepro.sweep import report_dir
+from ffrepro.tracking import reaping, records, runs
 from test_faults import TINY, clean_env, ffrepro, our_lines
 
 # --- 1. path traversal ---

@@ -5,9 +5,9 @@ between the stages and the pipeline: it computes a damaged job file or Fig. 9's 
 the stages, and the pipeline writes each job's folder through it (``report.jobs``) and draws the
 job's PNGs with it.
 
-A part is a subpackage (``agents``, ``envs``, ``report``, ...) or a top-level module (``config``,
-``sweep``, ...); ``ffrepro`` is the package's own ``__init__``. Every import counts, also one inside a
-function: a lazy import hides a cycle from Python, not from a reader.
+A part is a subpackage (``agents``, ``envs``, ``report``, ...) or a top-level module
+(``config``, ``sweep``, ...); ``ffrepro`` is the package's own ``__init__``. Every import counts,
+also one inside a function: a lazy import hides a cycle from Python, not from a reader.
 """
 
 from __future__ import annotations
@@ -142,7 +142,8 @@ def test_graph_reads_every_import_form(tmp_path):
 @pytest.mark.parametrize("check", ["cycles", "layers"])
 def test_ffrepro_imports_point_one_way(check):
     graph = import_graph(SRC)
-    assert {"agents", "kernels", "envs", "tracking", "stages", "report"} <= set(graph)  # source read
+    read = {"agents", "kernels", "envs", "tracking", "stages", "report"}
+    assert read <= set(graph)  # the source was read
     if check == "cycles":
         assert cycles(graph) == [], "import cycles between ffrepro's parts"
     else:

@@ -83,7 +83,8 @@ def check_smoke_sweep(client: MlflowClient) -> tuple:
                                   "tests": "2", "map": "lake12"}  # fmt: skip
     tags, metrics = parent.data.tags, parent.data.metrics
     assert len(tags["mlflow.source.git.commit"]) == 40
-    assert tags["mlflow.source.name"] == "python -m ffrepro" and tags["mlflow.source.type"] == "LOCAL"
+    source = (tags["mlflow.source.name"], tags["mlflow.source.type"])
+    assert source == ("python -m ffrepro", "LOCAL")
     claims = {f"claim/{c}" for c in ("H1", "H2", "H3", "H4", "times_lower")}
     assert {k for k in tags if k.startswith("claim/")} <= claims
     assert "claim/H1" in tags and tags["claim/H1"] in ("agrees", "does not agree")
@@ -340,7 +341,8 @@ def test_a_sweep_of_switches_on_a_generated_map_attributes_every_unsafe_state(tm
             assert sum(counts) == summary["unsafe_total"], name
             assert summary["explorations"] > 0, name  # the runtime epsilon, in every variant
             metric = f"result/{name}/unsafe_greedy_fallback"
-            assert [m.value for m in client.get_metric_history(job["run_id"], metric)] == [counts[2]]
+            history = client.get_metric_history(job["run_id"], metric)
+            assert [m.value for m in history] == [counts[2]]
     out = tmp_path / "reports" / "switches"
     with open(out / "table2.csv") as handle:
         table2 = [r for r in csv.DictReader(handle) if r["measure"] == "unsafe_pct_steps"]

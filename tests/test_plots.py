@@ -1,10 +1,13 @@
 """The report's drawings: Fig. 8's heat maps and its panels in the report's order."""
 
+from dataclasses import replace
+
 import numpy as np
 
-from ffrepro import plots, report
 from ffrepro.envs.maps import holes_of, load_map
-from ffrepro.stages.figures import Pretraining
+from ffrepro.report import build as report
+from ffrepro.report import plots
+from ffrepro.report.jobs import PretrainingVisits
 
 
 def test_a_heat_map_scales_visits_below_1_and_sets_holes_to_1():
@@ -21,9 +24,12 @@ def test_fig8_has_each_curriculums_forms_in_the_reports_order(sweep_job, tmp_pat
     on the job's lake. The panels are drawn as one PNG."""
     visits = np.arange(144)
     jobs = [sweep_job("on", ["q"], curriculum="on"), sweep_job("off", ["q"], curriculum="off")]
-    for job, forms in zip(jobs, (["none"], ["potential", "none", "eq15"]), strict=True):
+    for job in jobs:
         job.cfg.env = {"map": "lake12"}
-        job.pretraining = {form: Pretraining(visits, 0.5) for form in forms}
+    shown = PretrainingVisits(visits=visits, greedy_success=0.5)
+    forms = (["none"], ["potential", "none", "eq15"])
+    jobs = [replace(job, pretraining=dict.fromkeys(f, shown))
+            for job, f in zip(jobs, forms, strict=True)]  # fmt: skip
     drawn = []
     monkeypatch.setattr(plots, "fig8", lambda panels, path: drawn.append(panels) or path)
     assert report.fig8(jobs, tmp_path / "fig8.png") == tmp_path / "fig8.png"
@@ -34,5 +40,5 @@ def test_fig8_has_each_curriculums_forms_in_the_reports_order(sweep_job, tmp_pat
     monkeypatch.undo()
     path = report.fig8(jobs, tmp_path / "fig8.png")
     assert path.read_bytes().startswith(b"\x89PNG")
-    jobs[1].pretraining = jobs[0].pretraining = {}  # (jobs of a sweep that stored none)
+    jobs = [replace(job, pretraining={}) for job in jobs]  # (jobs of a sweep that stored none)
     assert report.fig8(jobs, tmp_path / "none.png") is None

@@ -89,7 +89,8 @@ def test_a_study_jobs_name_gives_its_map_factor_and_level(make_cfg):
 
 def test_table2_goes_to_metrics_in_percent_and_per_million_and_to_one_tag_a_row():
     def row(variant, off, on, ratio):
-        cells = {k: records.Interval(*v) for k, v in (("wo_cl", off), ("w_cl", on), ("ratio", ratio))}
+        values = (("wo_cl", off), ("w_cl", on), ("ratio", ratio))
+        cells = {k: records.Interval(*v) for k, v in values}
         return records.Table2Row(variant=variant, label=variant, **cells)
 
     nan = float("nan")

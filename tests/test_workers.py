@@ -75,7 +75,7 @@ import signal, sys
 import ffrepro.worker_imports
 held = signal.pthread_sigmask(signal.SIG_BLOCK, [])
 print(int(signal.SIGINT) in map(int, held), int(signal.SIGTERM) in map(int, held),
-      all(m in sys.modules for m in ("ffrepro.pipeline", "ffrepro.plots", "mlflow")))
+      all(m in sys.modules for m in ("ffrepro.pipeline", "ffrepro.report.plots", "mlflow")))
 """
 
 

@@ -16,9 +16,9 @@ from hydra.types import RunMode
 from omegaconf import DictConfig
 
 from ffrepro import CONF_DIR
-from ffrepro.tracking import interrupts, runs
 from ffrepro.config import ConfigError, check_paths, validate
 from ffrepro.store import CannotWrite, Damaged, NotFinite
+from ffrepro.tracking import interrupts, runs
 
 
 def _stop(cfg: DictConfig, code: int, message: str) -> None:

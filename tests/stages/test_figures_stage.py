@@ -7,20 +7,9 @@ import os
 import subprocess
 import sys
 
-import numpy as np
 import pytest
 
 from ffrepro.stages import figures as figures_stage
-
-
-def test_fig8s_arrays_hold_each_forms_visits_and_greedy_success():
-    visits = np.arange(4)
-    arrays = figures_stage.fig8_arrays({
-        "none": figures_stage.Pretraining(visits, 0.25),
-        "eq15": figures_stage.Pretraining(2 * visits, 1.0),
-    })  # fmt: skip
-    assert sorted(arrays) == ["success|eq15", "success|none", "visits|eq15", "visits|none"]
-    assert arrays["visits|eq15"].tolist() == [0, 2, 4, 6] and float(arrays["success|none"]) == 0.25
 
 
 def test_without_a_fear_field_variant_there_is_no_fig9_trace(job_of):

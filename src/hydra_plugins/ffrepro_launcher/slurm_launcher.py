@@ -5,10 +5,10 @@ launcher handles a worker that dies.
 A job that ends without its result (``scancel``, its time limit, a lost node) fails in one line
 that names its SLURM job, how it ended and its MLflow runs: the job's own handler ends its run
 KILLED on SLURM's SIGTERM (:func:`ffrepro.tracking.interrupts.stop_on_signals`), FAILED on
-submitit's time-limit signal (SIGUSR2, ``signal_delay_s`` before the limit), and a run the job could not end
-(SIGKILL) is marked KILLED here. The sweep's parent run fails at once, the other jobs go on, and
-the sweep then exits with 1 and builds no report. (Submitit's own launcher raises at the first
-such job, with a traceback, and leaves the parent run RUNNING.)
+submitit's time-limit signal (SIGUSR2, ``signal_delay_s`` before the limit), and a run the job
+could not end (SIGKILL) is marked KILLED here. The sweep's parent run fails at once, the other
+jobs go on, and the sweep then exits with 1 and builds no report. (Submitit's own launcher raises
+at the first such job, with a traceback, and leaves the parent run RUNNING.)
 """
 
 from __future__ import annotations
