@@ -32,7 +32,7 @@ from ffrepro.stages import metrics as metrics_stage
 from ffrepro.stages import pretrain as pretrain_stage
 from ffrepro.stages import runtime as runtime_stage
 from ffrepro.tracking import provenance, records, runs
-from ffrepro.tracking.records import Logged, Pretraining
+from ffrepro.tracking.records import Logged, PretrainingHeadline
 
 PIPELINE = ("pretrain", "runtime", "metrics", "figures")
 
@@ -62,7 +62,7 @@ def pretrain_step(job: JobContext, carried: Carried) -> tuple[dict, Logged]:
     p = carried.pretrained
     summary = {"greedy_success": p.greedy_success, "cached": cached, "loop_seconds": p.loop_seconds}
     stored = job.store.path("pretrain", job.pretrain_key(job.pretrain_settings()))
-    logged = records.pretraining(Pretraining(
+    logged = records.pretraining(PretrainingHeadline(
         greedy_success=p.greedy_success,
         goal_rate_last_100=float((p.outcome[:, -100:] == GOAL).mean()),
     ))  # fmt: skip

@@ -1,7 +1,7 @@
 """What a job and a sweep log to MLflow, and under which names (method §10): the one place.
 
 The stages and the reports return typed records: a job's :class:`Headline` numbers and
-:class:`Curves` per variant, its :class:`Pretraining`; a sweep's :class:`Table2Row` rows and
+:class:`Curves` per variant, its :class:`PretrainingHeadline`; a sweep's :class:`Table2Row` rows and
 claim verdicts (:class:`SweepResults`); a study's :class:`ClaimCount` counts. The functions here
 turn them into a :class:`Logged` value, which :func:`ffrepro.tracking.runs.log` sends. Headline
 numbers sit under ``result/``, per-episode series under ``curve/``, so that a series' last point
@@ -192,7 +192,7 @@ class Curves:
 
 
 @dataclass(frozen=True, kw_only=True)
-class Pretraining:
+class PretrainingHeadline:
     """The pretraining's result (§3.3): ``pretrain/<field>``."""
 
     greedy_success: float
@@ -214,7 +214,7 @@ def job_results(headlines: dict[str, Headline], curves: dict[str, Curves]) -> Lo
     return Logged(metrics=metrics, series=series)
 
 
-def pretraining(p: Pretraining) -> Logged:
+def pretraining(p: PretrainingHeadline) -> Logged:
     return Logged(metrics={f"pretrain/{k}": v for k, v in asdict(p).items()})
 
 
@@ -320,7 +320,7 @@ def names() -> dict[str, list[str]]:
     (:func:`params_of`) and ``map_hash``."""
     headline = [f.name for f in fields(Headline) if f.name != "unsafe_by_cause"]
     metrics = [f"{RESULT}/<variant>/{k}" for k in [*headline, *COUNT_NAMES]]
-    metrics += [f"pretrain/{f.name}" for f in fields(Pretraining)] + [WALL_SECONDS]
+    metrics += [f"pretrain/{f.name}" for f in fields(PretrainingHeadline)] + [WALL_SECONDS]
     metrics += [f"{TABLE2}/<variant>/{k}" for k in
                 ("off", "on", "ratio", "off_per_1M_steps", "on_per_1M_steps")]  # fmt: skip
     metrics += [f"{CLAIM}/<id>/{f.name}" for f in fields(ClaimCount)
