@@ -68,10 +68,16 @@ def test_map_stage_writes_png_and_prints_the_map(tmp_path):
         ("curriculum.dense_reward=sparkly", "curriculum.dense_reward='sparkly': allowed are"),
     ],
 )
-def test_invalid_config_stops_with_one_line(tmp_path, override, message):
-    out = run_cli(override, f"hydra.run.dir={tmp_path}/run", cwd=tmp_path)
+def test_invalid_config_is_refused_naming_the_key(make_cfg, override, message):
+    with pytest.raises(ConfigError, match=re.escape(message)):
+        validate(make_cfg(override))
+
+
+def test_invalid_config_stops_the_command_with_one_line(tmp_path):
+    """The command's side of the cases above (one process for all: each starts Python anew)."""
+    out = run_cli("schedule.periods=[[5,10]]", f"hydra.run.dir={tmp_path}/run", cwd=tmp_path)
     assert out.returncode == 2
-    assert message in out.stderr
+    assert "slip 5 is not allowed (0..3)" in out.stderr
     assert "Traceback" not in out.stderr
     assert len(out.stderr.strip().splitlines()) == 1
 

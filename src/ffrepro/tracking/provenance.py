@@ -19,6 +19,8 @@ PACKAGES = (
     "mlflow",
     "seaborn",
     "scipy",
+    "optuna",
+    "scikit-learn",
 )
 
 
