@@ -10,6 +10,9 @@ defaults:
   - override /agent: all
   - override /hydra/sweeper: calibration
   - override /hydra/launcher: parallel   # 2 jobs at a time (the default)
+tests: 10                       # per job of a trial: the objective's spread over master seeds is
+                                # 0.04 at 10 tests and 0.03 at 50, while readings move it by tenths
+                                # (docs/calibration.md, "Tests per trial"); 50 would cost 5x
 report:
   name: calibration
   fig8_forms: [none]            # the calibration reads Table 2 and the claims, no Fig. 8
@@ -26,6 +29,7 @@ calibration:
   sampler_seed: 0
   fit_maps: [1, 2, 3]           # env.generator.seed of the maps the trials are scored on
   heldout_maps: [4, 5, 6, 7, 8, lake100]   # no trial sees them: the best reading's check
+  heldout_tests: 50             # tests per held-out job (the paper's N_tests; null: the trials')
   # The readings (ffrepro.calibration.space). Each is a choice the paper leaves open; its default
   # (the first trial) is the method's (docs/method.md, docs/deviations.md).
   space:

@@ -41,6 +41,7 @@ calibration:
   sampler_seed: 0
   fit_maps: [1]
   heldout_maps: [2]
+  heldout_tests: 3
   space:
     n_steps:
       key: fear_field.n_steps

@@ -123,6 +123,11 @@ def test_smoke_search_end_to_end(tmp_path):
     rows = (report / "trials.csv").read_text().splitlines()
     assert len(rows) == 1 + 3 and all(",COMPLETE," in r for r in rows[1:])
     assert (report / "calibration.png").stat().st_size > 0
+    run = json.loads((report / "run.json").read_text())
+    assert (run["tests"], run["heldout_tests"]) == (2, 3)
+    tests = {OmegaConf.load(c).calibration.part: OmegaConf.load(c).tests
+             for c in tmp_path.glob("multirun/*/*/*/config.yaml")}  # fmt: skip
+    assert tests == {"fit": 2, "heldout_defaults": 3, "heldout_best": 3}
     # the best reading runs as a config group, and sets what best.yaml says
     best = subprocess.run(
         [sys.executable, "-m", "ffrepro", "--config-dir", str(report), "--cfg", "job",

@@ -4,7 +4,13 @@ import pytest
 from omegaconf import OmegaConf
 
 from ffrepro.calibration import space
-from ffrepro.calibration.search import CalibrationError, check, check_defaults, progress_line
+from ffrepro.calibration.search import (
+    CalibrationError,
+    check,
+    check_defaults,
+    heldout_fixed,
+    progress_line,
+)
 
 
 def readings(**entries):
@@ -63,6 +69,8 @@ def section(**changes):
     ({"heldout_maps": [2, 2]}, "given twice"),
     ({"heldout_maps": ["abc"]}, "'abc' is neither"),
     ({"heldout_maps": [1]}, r"\['1'\] also fitted"),
+    ({"heldout_tests": 0}, "calibration.heldout_tests=0: must be an integer >= 1, or null"),
+    ({"heldout_tests": "many"}, "calibration.heldout_tests='many'"),
 ])
 def test_a_bad_section_is_refused_naming_its_key(changes, says):
     with pytest.raises(CalibrationError, match=says):
@@ -83,3 +91,10 @@ def test_a_default_that_is_not_the_configs_is_refused(make_cfg):
     with pytest.raises(CalibrationError, match=r"space\.n_steps\.default=200: the config has "
                        r"fear_field\.n_steps=800"):
         check_defaults(cfg, check(cfg.calibration))
+
+
+def test_the_held_out_jobs_take_their_own_tests_in_place_of_the_trials():
+    fixed = ["experiment=calibration", "tests=10", "report.name=x"]
+    assert heldout_fixed(fixed, None) == fixed
+    assert heldout_fixed(fixed, 50) == ["experiment=calibration", "report.name=x", "tests=50"]
+    assert heldout_fixed(["+tests=3", "seed=1"], 50) == ["seed=1", "tests=50"]

@@ -117,10 +117,11 @@ def write_summary(out: Path, outcome: dict, info: dict) -> Path:
              f"{len(info['complete'])} trials ({info['sampler']}), each all four variants in "
              f"both curricula with {outcome['tests']} tests on the fitted maps "
              f"{outcome['fit_maps']} (`env.generator.seed`); held out: "
-             f"{', '.join(outcome['heldout_maps'])}. Distance: the mean over Table 2's 8 cells "
-             "of |log10(ours / paper)|, ours pooled over the maps as 100 k / N (k unsafe states "
-             "in N steps; a cell with none counts half a state). A distance d is a mean factor "
-             "10^d.", "",
+             f"{', '.join(outcome['heldout_maps'])} "
+             f"({outcome.get('heldout_tests', outcome['tests'])} tests a job). Distance: the mean "
+             "over Table 2's 8 cells of |log10(ours / paper)|, ours pooled over the maps as "
+             "100 k / N (k unsafe states in N steps; a cell with none counts half a state). A "
+             "distance d is a mean factor 10^d.", "",
              "## Per cell (unsafe states, % of performed steps)", "",
              "| cell | paper | defaults, fitted | best, fitted | defaults, held out | "
              "best, held out |", "|---|---|---|---|---|---|"]  # fmt: skip
@@ -262,6 +263,7 @@ def build(outcome_path: Path, out: Path, config: DictConfig) -> list[Path]:
         "sampler": outcome["sampler"],
         "study": {"name": outcome["study_name"], "storage": outcome["storage"]},
         "tests": outcome["tests"],
+        "heldout_tests": outcome.get("heldout_tests", outcome["tests"]),
         "maps_fitted": outcome["fit_maps"],
         "maps_held_out": outcome["heldout_maps"],
         "distance": {"defaults_fitted": (outcome.get("fitted_defaults") or {}).get("distance"),
@@ -276,7 +278,8 @@ def build(outcome_path: Path, out: Path, config: DictConfig) -> list[Path]:
              f"| date | {info['date']} |", f"| wall time | {info['wall_s']:.0f} s |",
              f"| trials | {info['trials']} complete ({info['trials_stored']} stored) |",
              f"| sampler | {info['sampler']} |",
-             f"| maps | fitted {info['maps_fitted']}, held out {info['maps_held_out']} |", "",
+             f"| maps | fitted {info['maps_fitted']}, held out {info['maps_held_out']} |",
+             f"| tests a job | {info['tests']} fitted, {info['heldout_tests']} held out |", "",
              "Files: `summary.md`, `trials.csv`, `reading/best.yaml`, `calibration.png`, "
              "`run.json`. The search is `conf/experiment/calibration.yaml`; "
              "`ffrepro.calibration` builds this report."]  # fmt: skip

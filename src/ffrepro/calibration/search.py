@@ -57,6 +57,10 @@ def check(cal: DictConfig) -> list[space.Reading]:
             if str(m) != LAKE100 and (isinstance(m, bool) or not isinstance(m, int)):
                 raise CalibrationError(f"calibration.{key}: {m!r} is neither a generator seed "
                                        f"(an integer) nor {LAKE100}")  # fmt: skip
+    tests = cal.get("heldout_tests")
+    if tests is not None and (isinstance(tests, bool) or not isinstance(tests, int) or tests < 1):
+        raise CalibrationError(f"calibration.heldout_tests={tests!r}: must be an integer >= 1, "
+                               "or null (the trials' tests)")  # fmt: skip
     shared = {str(m) for m in cal.fit_maps} & {str(m) for m in cal.heldout_maps}
     if shared:
         raise CalibrationError(f"calibration.heldout_maps: {sorted(shared)} also fitted "
@@ -87,6 +91,14 @@ def map_overrides(m, reading: list[str]) -> list[str]:
     if str(m) == LAKE100:
         return ["env=lake100", *(o for o in reading if not o.startswith("env.generator."))]
     return [f"env.generator.seed={m}", *reading]
+
+
+def heldout_fixed(fixed: list[str], tests: int | None) -> list[str]:
+    """The held-out jobs' fixed overrides: the trials', with ``tests`` instead of theirs (None:
+    the same)."""
+    if tests is None:
+        return fixed
+    return [*(o for o in fixed if not o.lstrip("+~").startswith("tests=")), f"tests={tests}"]
 
 
 def jobs_of(readings: list[space.Reading], params: dict, maps, labels: list[str],
@@ -257,14 +269,15 @@ class Search:
     def heldout(self, best_params: dict) -> dict:
         """The method's reading and the best one on the held-out maps: pooled, and per map."""
         readings = {"defaults": space.defaults(self.readings), "best": best_params}
+        fixed = heldout_fixed(self.fixed, self.cal.get("heldout_tests"))
         jobs, owners = [], []
         for name, params in readings.items():
             for m in self.cal.heldout_maps:
                 jobs += jobs_of(self.readings, params, [m], [f"calibration.part=heldout_{name}"],
-                                self.fixed)  # fmt: skip
+                                fixed)  # fmt: skip
                 owners += [(name, str(m))] * len(objective.CURRICULA)
-        print(f"calibration: held-out check, {len(jobs)} jobs on maps "
-              f"{', '.join(map(str, self.cal.heldout_maps))}", flush=True)  # fmt: skip
+        print(f"calibration: held-out check, {len(jobs)} jobs of {self.heldout_tests()} tests on "
+              f"maps {', '.join(map(str, self.cal.heldout_maps))}", flush=True)  # fmt: skip
         outcomes = self.launch(jobs)
         out = {}
         for name in readings:
@@ -277,6 +290,10 @@ class Search:
                 for m in self.cal.heldout_maps
             }  # fmt: skip
         return out
+
+    def heldout_tests(self) -> int:
+        tests = self.cal.get("heldout_tests")
+        return int(self.config.tests if tests is None else tests)
 
     # --- MLflow: a child run per trial, the best so far on the parent ---
 
@@ -347,6 +364,7 @@ class Search:
             "fit_maps": list(self.cal.fit_maps),
             "heldout_maps": [str(m) for m in self.cal.heldout_maps],
             "tests": int(self.config.tests),
+            "heldout_tests": self.heldout_tests(),
             "trials": [_trial_row(t) for t in study.get_trials(deepcopy=False)],
             "best": _trial_row(best),
             "fitted_defaults": None if fitted_defaults is None else _trial_row(fitted_defaults),
