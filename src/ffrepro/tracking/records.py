@@ -39,7 +39,7 @@ class Logged:
 
     ``store_entries``: files of the result store, which are written once and never changed (a
     new version is a new file): in a local artifact store they are hard links, not copies (a
-    job's two entries are 85 MB, a robustness study's about 7 GB)."""
+    job's entries are about 12 MB at 50 tests, a robustness study's about 1 GB)."""
 
     params: dict[str, str] = field(default_factory=dict)
     metrics: dict[str, float] = field(default_factory=dict)
