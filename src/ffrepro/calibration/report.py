@@ -118,7 +118,7 @@ def write_summary(out: Path, outcome: dict, info: dict) -> Path:
              f"both curricula with {outcome['tests']} tests on the fitted maps "
              f"{outcome['fit_maps']} (`env.generator.seed`); held out: "
              f"{', '.join(outcome['heldout_maps'])} "
-             f"({outcome.get('heldout_tests', outcome['tests'])} tests a job). Distance: the mean "
+             f"({info['heldout_tests']} tests a job). Distance: the mean "
              "over Table 2's 8 cells of |log10(ours / paper)|, ours pooled over the maps as "
              "100 k / N (k unsafe states in N steps; a cell with none counts half a state). A "
              "distance d is a mean factor 10^d.", "",
