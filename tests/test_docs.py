@@ -29,6 +29,7 @@ METHOD = ROOT / "docs" / "method.md"
 CITATION = re.compile(r"method(?:\.md)? ((?:§\d+(?:-\d+)?(?:, )?)+)")
 
 
+@functools.cache
 def tracked_files() -> list[Path]:
     try:
         out = subprocess.run(
@@ -112,14 +113,20 @@ def anchors(path: Path) -> set[str]:
     return {anchor(h) for h in headings}
 
 
-def broken_links(path: Path) -> list[str]:
+def is_tracked(goal: Path) -> bool:
+    """A link must reach a file a clone has: one git tracks, or a folder holding one. A file that
+    exists here but is ignored (a generated report never committed) is a broken link on a clone."""
+    return any(file == goal or goal in file.parents for file in tracked_files())
+
+
+def broken_links(path: Path, present=is_tracked) -> list[str]:
     broken = []
     for target in LINK.findall(prose(path.read_text())):
         if re.match(r"[a-z]+:", target):  # https:, mailto:: not a file of the repository
             continue
         file, _, fragment = target.partition("#")
         goal = (path.parent / file).resolve() if file else path
-        if not goal.exists() or (fragment and fragment not in anchors(goal)):
+        if (file and not present(goal)) or (fragment and fragment not in anchors(goal)):
             broken.append(target)
     return broken
 
@@ -177,7 +184,10 @@ def test_anchors_and_links_on_hand_written_pages(tmp_path):
         "# A page\n\n## Its part\n\n[ok](a.md#its-part) [self](#a-page) [web](https://x.org/y)\n"
         "[gone](b.md) [no such part](a.md#nope) ![figure](fig.png)\n\n```md\n[in code](c.md)\n```\n"
     )
-    assert broken_links(tmp_path / "a.md") == ["b.md", "a.md#nope", "fig.png"]
+    assert broken_links(tmp_path / "a.md", present=Path.exists) == ["b.md", "a.md#nope", "fig.png"]
+    # on this checkout a.md exists, but a clone would not have it: every link of its own is broken
+    assert broken_links(tmp_path / "a.md") == ["a.md#its-part", "b.md", "a.md#nope", "fig.png"]
+    assert is_tracked(ROOT / "README.md") and is_tracked(ROOT / "docs")
 
 
 @pytest.mark.parametrize("page", PAGES, ids=lambda p: str(p.relative_to(ROOT)))
