@@ -423,6 +423,73 @@ def test_a_full_disk_names_the_file_and_leaves_the_old_one_whole(tmp_path):
         assert sorted(p.name for p in disk.iterdir()) == ["entry.npz", "table.csv"]  # no temps
 
 
+# --- 5. a report folder replaced whole (the calibration's report, from its committed outcome) ---
+
+OUTCOME = Path(__file__).resolve().parents[1] / "reports" / "calibration" / "calibration.json"
+BUILT = ["README.md", "calibration.png", "reading/best.yaml", "run.json", "summary.md",
+         "trials.csv"]  # fmt: skip
+
+
+def files_of(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+
+
+def an_old_report(out: Path) -> dict[str, bytes]:
+    """An older report in ``out``, with a file written by hand; what it holds."""
+    (out / "reading").mkdir(parents=True)
+    for name in BUILT:
+        (out / name).write_text(f"the old {name}\n")
+    (out / "NOTES.md").write_text("## How this run was made\n\nBy hand.\n")
+    return files_of(out)
+
+
+def test_a_report_that_fails_late_leaves_the_old_one_and_a_rebuild_keeps_hand_written_files(
+    tmp_path, monkeypatch
+):
+    from ffrepro.calibration import report
+    from ffrepro.store import CannotWrite
+
+    out = tmp_path / "reports" / "calibration"
+    old = an_old_report(out)
+    write_text = report.write_text
+
+    def full_at_the_last_file(path, text):
+        if path.name == "run.json":  # (written last: every other file is written by then)
+            raise CannotWrite(28, "No space left on device", str(path))
+        return write_text(path, text)
+
+    monkeypatch.setattr(report, "write_text", full_at_the_last_file)
+    with pytest.raises(CannotWrite) as err:
+        report.build(OUTCOME, out, None)
+    assert str(err.value) == f"{out / 'run.json'}: cannot write it (No space left on device)"
+    assert files_of(out) == old  # byte for byte
+    assert os.listdir(out.parent) == ["calibration"]  # nothing half-built beside it
+    monkeypatch.undo()
+    files = report.build(OUTCOME, out, None)
+    assert sorted(files) == [out / name for name in BUILT]
+    new = files_of(out)
+    assert sorted(new) == sorted([*BUILT, "NOTES.md"]) and new["NOTES.md"] == old["NOTES.md"]
+    assert all(new[name] != old[name] for name in BUILT)
+    assert new["summary.md"].startswith(b"# Calibration: how close")
+    assert os.listdir(out.parent) == ["calibration"]
+
+
+def test_a_report_on_a_full_disk_names_the_file_and_leaves_the_old_report(tmp_path):
+    from ffrepro.calibration import report
+    from ffrepro.store import CannotWrite
+
+    with small_filesystem(tmp_path / "reports", "size=64k") as reports:
+        out = reports / "calibration"
+        old = an_old_report(out)
+        with pytest.raises(CannotWrite) as err:  # (trials.csv, 26 kB, or the figure, 66 kB)
+            report.build(OUTCOME, out, None)
+        named, why = str(err.value).split(": ", 1)  # the file it was to become, not a draft's
+        assert Path(named).parent == out and Path(named).name in BUILT
+        assert why == "cannot write it (No space left on device)"
+        assert files_of(out) == old
+        assert os.listdir(reports) == ["calibration"]
+
+
 # --- 5. a damaged or empty MLflow database ---
 
 

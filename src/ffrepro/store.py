@@ -13,9 +13,11 @@ once. Runtime results are stored and reused the same way (a sweep run again redo
 unfinished jobs).
 
 Files are written through a temporary file and a rename, so an interrupted job never leaves a
-half-written one. Each ``.npz`` carries a SHA-256 of its arrays (:data:`CHECKSUM`); one that does
-not read back whole (truncated, a flipped bit, not a zip at all) is reported in one line naming
-it, set aside as ``<name>.npz.corrupt`` and treated as absent, so the caller computes it again.
+half-written one; a report's folder is built whole in a temporary sibling and swapped in
+(:func:`folder_replaced`). Each ``.npz`` carries a SHA-256 of its arrays (:data:`CHECKSUM`); one
+that does not read back whole (truncated, a flipped bit, not a zip at all) is reported in one line
+naming it, set aside as ``<name>.npz.corrupt`` and treated as absent, so the caller computes it
+again.
 
 The locks are :class:`filelock.FileLock`: ``flock`` where the filesystem has it (local disks,
 NFS with its lock manager), else a lock file that names its holder's host and process, which a
@@ -25,10 +27,13 @@ later job on that host takes over once that process is gone (filesystems without
 from __future__ import annotations
 
 import argparse
+import ctypes
 import datetime
+import errno
 import hashlib
 import json
 import os
+import shutil
 import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -116,6 +121,69 @@ def write_via_temporary(path: str | Path, write) -> Path:
     path = Path(path)
     _replace_from_temporary(path, write)
     return path
+
+
+@contextmanager
+def folder_replaced(path: str | Path) -> Iterator[Path]:
+    """A new version of the folder ``path``, written into a hidden sibling that starts as a copy
+    of it (a file the writer leaves alone, as a report's hand-written notes, stays as it was) and
+    then takes its place whole: a reader sees the old folder or the new one, never a mix. A
+    writer that raises leaves the old folder as it was and no sibling; a copy or swap that fails
+    is :class:`CannotWrite` naming ``path``."""
+    path = Path(path)
+    draft = path.with_name(f".{path.name}.new{os.getpid()}")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        shutil.rmtree(draft, ignore_errors=True)  # (a killed build's, under a reused pid)
+        if path.is_dir():
+            shutil.copytree(path, draft, symlinks=True)
+        else:
+            draft.mkdir()
+    except OSError as err:
+        shutil.rmtree(draft, ignore_errors=True)
+        raise CannotWrite(err.errno, err.strerror or str(err), str(path)) from None
+    try:
+        yield draft
+    except CannotWrite as err:  # (named as the file it was to become)
+        written = Path(err.filename)
+        if not written.is_relative_to(draft):
+            raise
+        raise CannotWrite(err.errno, err.strerror, str(path / written.relative_to(draft))) from None
+    else:
+        _swap_in(draft, path)
+    finally:
+        shutil.rmtree(draft, ignore_errors=True)  # (after the swap: the old folder)
+
+
+def _swap_in(draft: Path, path: Path) -> None:
+    """``draft`` as ``path``; the old ``path`` (if any) left as ``draft``. Atomic where the
+    system exchanges two names at once (Linux ``renameat2``), else two renames."""
+    try:
+        if not path.exists():
+            os.rename(draft, path)
+        elif not _exchange(draft, path):
+            old = path.with_name(f".{path.name}.old{os.getpid()}")
+            os.rename(path, old)
+            os.rename(draft, path)
+            os.rename(old, draft)
+    except OSError as err:
+        raise CannotWrite(err.errno, err.strerror or str(err), str(path)) from None
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap the names ``a`` and ``b`` in one step; False where the system or file system cannot
+    (no ``renameat2``, or ``EINVAL``: NFS, older kernels)."""
+    try:
+        renameat2 = ctypes.CDLL(None, use_errno=True).renameat2
+    except (OSError, AttributeError):
+        return False
+    at_cwd, exchange = -100, 2  # AT_FDCWD, RENAME_EXCHANGE
+    if renameat2(at_cwd, os.fsencode(a), at_cwd, os.fsencode(b), exchange) == 0:
+        return True
+    code = ctypes.get_errno()
+    if code in (errno.EINVAL, errno.ENOSYS):
+        return False
+    raise OSError(code, os.strerror(code), str(b))
 
 
 def write_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> Path:

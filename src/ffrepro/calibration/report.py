@@ -27,6 +27,7 @@ from ffrepro import WITH_CL
 from ffrepro.agents.variants import variant_label
 from ffrepro.calibration.objective import CURRICULA
 from ffrepro.report.paper import TABLE2
+from ffrepro.store import folder_replaced, write_text, write_via_temporary
 
 COLUMN = {"off": "W/o CL", "on": "W/ CL"}
 OFF_BY = 3.0  # a cell "still off" is more than this factor from the paper's
@@ -167,8 +168,7 @@ def write_summary(out: Path, outcome: dict, info: dict) -> Path:
     lines += ["", "A cell whose smallest k is 1 fits any N = 100 k / p for whole k; the paper's "
               "N is then one of its multiples."]  # fmt: skip
     path = out / "summary.md"
-    path.write_text("\n".join(lines) + "\n")
-    return path
+    return write_text(path, "\n".join(lines) + "\n")
 
 
 def write_trials(out: Path, outcome: dict) -> Path:
@@ -200,10 +200,9 @@ def write_reading(out: Path, outcome: dict) -> Path:
             OmegaConf.update(overlay, key, _value(value), force_add=True)
     path = out / "reading" / "best.yaml"
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(f"# @package _global_\n# The calibration's best reading (trial "
-                    f"{outcome['best']['number']}), from reports/calibration/summary.md.\n"
-                    + OmegaConf.to_yaml(overlay))  # fmt: skip
-    return path
+    return write_text(path, f"# @package _global_\n# The calibration's best reading (trial "
+                      f"{outcome['best']['number']}), from reports/calibration/summary.md.\n"
+                      + OmegaConf.to_yaml(overlay))  # fmt: skip
 
 
 def _value(text: str):
@@ -240,8 +239,8 @@ def figure(out: Path, outcome: dict) -> Path:
             title="Table 2's cells, held-out maps")  # fmt: skip
     ax2.legend()
     fig.tight_layout()
-    path = out / "calibration.png"
-    fig.savefig(path, dpi=120)
+    path = write_via_temporary(out / "calibration.png",
+                               lambda tmp: fig.savefig(tmp, format="png", dpi=120))
     plt.close(fig)
     return path
 
@@ -251,7 +250,6 @@ def build(outcome_path: Path, out: Path, config: DictConfig) -> list[Path]:
 
     commit = provenance.git_commit()  # (before this report's own files make the tree dirty)
     outcome = json.loads(Path(outcome_path).read_text())
-    out.mkdir(parents=True, exist_ok=True)
     complete = [t for t in outcome["trials"] if t["state"] == "COMPLETE"]
     info = {
         "command": "python -m ffrepro " + " ".join(sys.argv[1:]),
@@ -271,8 +269,6 @@ def build(outcome_path: Path, out: Path, config: DictConfig) -> list[Path]:
                      "defaults_heldout": outcome["heldout"]["defaults"]["distance"],
                      "best_heldout": outcome["heldout"]["best"]["distance"]},
     }  # fmt: skip
-    files = [write_summary(out, outcome, info | {"complete": complete}),
-             write_trials(out, outcome), write_reading(out, outcome), figure(out, outcome)]
     lines = ["# The calibration search", "", "| | |", "|---|---|",
              f"| command | `{info['command']}` |", f"| commit | {info['commit']} |",
              f"| date | {info['date']} |", f"| wall time | {info['wall_s']:.0f} s |",
@@ -283,6 +279,9 @@ def build(outcome_path: Path, out: Path, config: DictConfig) -> list[Path]:
              "Files: `summary.md`, `trials.csv`, `reading/best.yaml`, `calibration.png`, "
              "`run.json`. The search is `conf/experiment/calibration.yaml`; "
              "`ffrepro.calibration` builds this report."]  # fmt: skip
-    (out / "README.md").write_text("\n".join(lines) + "\n")
-    (out / "run.json").write_text(json.dumps(info, indent=1) + "\n")
-    return [*files, out / "README.md", out / "run.json"]
+    with folder_replaced(out) as draft:  # (a file put there by hand stays: calibration.json)
+        files = [write_summary(draft, outcome, info | {"complete": complete}),
+                 write_trials(draft, outcome), write_reading(draft, outcome),
+                 figure(draft, outcome), write_text(draft / "README.md", "\n".join(lines) + "\n"),
+                 write_text(draft / "run.json", json.dumps(info, indent=1) + "\n")]
+    return [out / f.relative_to(draft) for f in files]

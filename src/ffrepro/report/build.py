@@ -30,7 +30,7 @@ from ffrepro.report.tables import (
     write_csv,
     write_table,
 )
-from ffrepro.store import write_text
+from ffrepro.store import folder_replaced, write_text
 from ffrepro.tracking.records import Interval, SweepResults, Table2Row
 
 
@@ -137,23 +137,26 @@ def results(built: Report) -> SweepResults:
 
 
 def build(sweep_dir: Path, out: Path, metrics_cfg, report_cfg) -> Report:
-    """Every report file for the sweep in ``sweep_dir``, written into ``out``."""
-    out.mkdir(parents=True, exist_ok=True)
+    """Every report file for the sweep in ``sweep_dir``, written into ``out`` whole
+    (:func:`~ffrepro.store.folder_replaced`: a file it does not write stays as it was)."""
     jobs = load_jobs(sweep_dir)
-    tables = sweep_tables(jobs, metrics_cfg)
-    files = write_table(tables.table2, out / "table2", metrics_cfg.confidence,
-                        jobs[0].cfg.env.max_episode_steps)  # fmt: skip
-    files += write_convergence(tables.convergence, out / "convergence", metrics_cfg)
-    if tables.attribution is not None:
-        files.append(write_csv(tables.attribution, out / "attribution.csv", ATTRIBUTION_FIELDS))
-    files += [p for p in (fig8(jobs, out / "fig8.png"),) if p]
-    files += fig10_11(jobs, out)
-    fig9_job = first_job(jobs, "on") or jobs[0]
-    if report_cfg.fig9_episodes_per_period:  # 0: no Fig. 9
-        drawn = fig9(fig9_job, out / "fig9.png", report_cfg.fig9_episodes_per_period)
-        files += [drawn] if drawn else []
-    else:
-        (out / "fig9.png").unlink(missing_ok=True)
-    claims = judge(tables, metrics_cfg.claims)
-    files.append(write_summary(out, tables, claims, jobs, metrics_cfg.confidence))
-    return Report(files=files, tables=tables, claims=claims, confidence=metrics_cfg.confidence)
+    with folder_replaced(out) as draft:
+        tables = sweep_tables(jobs, metrics_cfg)
+        files = write_table(tables.table2, draft / "table2", metrics_cfg.confidence,
+                            jobs[0].cfg.env.max_episode_steps)  # fmt: skip
+        files += write_convergence(tables.convergence, draft / "convergence", metrics_cfg)
+        if tables.attribution is not None:
+            files.append(write_csv(tables.attribution, draft / "attribution.csv",
+                                   ATTRIBUTION_FIELDS))  # fmt: skip
+        files += [p for p in (fig8(jobs, draft / "fig8.png"),) if p]
+        files += fig10_11(jobs, draft)
+        fig9_job = first_job(jobs, "on") or jobs[0]
+        if report_cfg.fig9_episodes_per_period:  # 0: no Fig. 9
+            drawn = fig9(fig9_job, draft / "fig9.png", report_cfg.fig9_episodes_per_period)
+            files += [drawn] if drawn else []
+        else:
+            (draft / "fig9.png").unlink(missing_ok=True)
+        claims = judge(tables, metrics_cfg.claims)
+        files.append(write_summary(draft, tables, claims, jobs, metrics_cfg.confidence))
+    return Report(files=[out / f.relative_to(draft) for f in files], tables=tables, claims=claims,
+                  confidence=metrics_cfg.confidence)  # fmt: skip

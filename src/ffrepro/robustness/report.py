@@ -35,7 +35,7 @@ from ffrepro.robustness.verdicts import (
     map_of,
     share_agreeing,
 )
-from ffrepro.store import write_text
+from ffrepro.store import folder_replaced, write_text
 
 TABLE2_FIELDS = ("variant", "label", "maps", "tests_off", "tests_on", "wo_cl", "wo_cl_low",
                  "wo_cl_high", "w_cl", "w_cl_low", "w_cl_high", "ratio", "ratio_low",
@@ -244,7 +244,8 @@ def write_readme(out: Path, info: dict) -> Path:
 
 
 def build(sweep_dir: Path, out: Path, config: DictConfig) -> tuple[list[Path], list[dict]]:
-    """Every file of the study's report for the sweep in ``sweep_dir``, written into ``out``, and
+    """Every file of the study's report for the sweep in ``sweep_dir``, written into ``out`` whole
+    (:func:`~ffrepro.store.folder_replaced`: a file it does not write stays as it was), and
     the rows of ``claims.csv``."""
     from ffrepro.report.claims import CLAIMS
     from ffrepro.report.jobs import load_jobs
@@ -252,7 +253,6 @@ def build(sweep_dir: Path, out: Path, config: DictConfig) -> tuple[list[Path], l
     from ffrepro.tracking import provenance
 
     commit = provenance.git_commit()  # (before this report's own files make the tree dirty)
-    out.mkdir(parents=True, exist_ok=True)
     study = config.study
     jobs = load_jobs(sweep_dir)
     factors = grid.factors(study)
@@ -263,18 +263,13 @@ def build(sweep_dir: Path, out: Path, config: DictConfig) -> tuple[list[Path], l
     settings = settings_of(factors)
     shown = [r | dict(zip(("factor", "level"), settings[(r["factor"], r["level"])], strict=True))
              for r in rows]  # fmt: skip
-    files = [write_csv(shown, out / "claims.csv", ROW_FIELDS)]
     by_map = [{"claim": c, "factor": settings[(f, lv)][0], "level": lv, "map": k,
                "verdict_level": v.level,
                "verdict": v.verdict, "value": v.value, "low": v.low, "high": v.high}
               for (f, lv), maps in per_map.items() for k, verdicts in maps.items()
               for c, v in verdicts.items()]  # fmt: skip
-    files.append(write_csv(by_map, out / "claims_by_map.csv", tuple(by_map[0]) if by_map else
-                           ("claim",)))  # fmt: skip
     table2 = pooled_table2(grouped[(DEFAULTS, "")], m.bootstrap_settings(config.metrics))
-    files.append(write_csv(table2, out / "table2.csv", TABLE2_FIELDS))
     columns = [key for key, maps in per_map.items() if maps]
-    files.append(figure(rows, CLAIMS, columns, out / "claims.png", settings))
     plan = grid.read_plan(sweep_dir) or {}
     started = plan.get("started", time.time())
     info = {
@@ -290,10 +285,14 @@ def build(sweep_dir: Path, out: Path, config: DictConfig) -> tuple[list[Path], l
                  "factors": list(study.factor_maps) if factors else []},
         "sweep_dir": str(Path(sweep_dir).resolve()),
     }  # fmt: skip
-    files.append(write_summary(out, rows, per_map, pooled, factors, table2, study, info,
-                               confidence))  # fmt: skip
-    files.append(write_readme(out, info))
-    path = out / "run.json"
-    write_text(path, json.dumps(info, indent=1) + "\n")
-    files.append(path)
-    return files, rows
+    with folder_replaced(out) as draft:
+        files = [write_csv(shown, draft / "claims.csv", ROW_FIELDS),
+                 write_csv(by_map, draft / "claims_by_map.csv",
+                           tuple(by_map[0]) if by_map else ("claim",)),
+                 write_csv(table2, draft / "table2.csv", TABLE2_FIELDS),
+                 figure(rows, CLAIMS, columns, draft / "claims.png", settings),
+                 write_summary(draft, rows, per_map, pooled, factors, table2, study, info,
+                               confidence),
+                 write_readme(draft, info),
+                 write_text(draft / "run.json", json.dumps(info, indent=1) + "\n")]  # fmt: skip
+    return [out / f.relative_to(draft) for f in files], rows
