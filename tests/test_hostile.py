@@ -443,12 +443,16 @@ def an_old_report(out: Path) -> dict[str, bytes]:
     return files_of(out)
 
 
+@pytest.mark.parametrize("exchange", [True, False])  # False: a system without renameat2
 def test_a_report_that_fails_late_leaves_the_old_one_and_a_rebuild_keeps_hand_written_files(
-    tmp_path, monkeypatch
+    tmp_path, monkeypatch, exchange
 ):
+    from ffrepro import store
     from ffrepro.calibration import report
     from ffrepro.store import CannotWrite
 
+    if not exchange:
+        monkeypatch.setattr(store, "_exchange", lambda a, b: False)
     out = tmp_path / "reports" / "calibration"
     old = an_old_report(out)
     write_text = report.write_text
@@ -464,7 +468,7 @@ def test_a_report_that_fails_late_leaves_the_old_one_and_a_rebuild_keeps_hand_wr
     assert str(err.value) == f"{out / 'run.json'}: cannot write it (No space left on device)"
     assert files_of(out) == old  # byte for byte
     assert os.listdir(out.parent) == ["calibration"]  # nothing half-built beside it
-    monkeypatch.undo()
+    monkeypatch.setattr(report, "write_text", write_text)
     files = report.build(OUTCOME, out, None)
     assert sorted(files) == [out / name for name in BUILT]
     new = files_of(out)
@@ -472,6 +476,16 @@ def test_a_report_that_fails_late_leaves_the_old_one_and_a_rebuild_keeps_hand_wr
     assert all(new[name] != old[name] for name in BUILT)
     assert new["summary.md"].startswith(b"# Calibration: how close")
     assert os.listdir(out.parent) == ["calibration"]
+
+
+def test_two_folders_exchange_their_names_in_one_step(tmp_path):
+    from ffrepro.store import _exchange
+
+    for name in ("a", "b"):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / f"{name}.txt").write_text(name)
+    assert _exchange(tmp_path / "a", tmp_path / "b")  # (Linux: renameat2 on a local disk)
+    assert os.listdir(tmp_path / "a") == ["b.txt"] and os.listdir(tmp_path / "b") == ["a.txt"]
 
 
 def test_a_report_on_a_full_disk_names_the_file_and_leaves_the_old_report(tmp_path):
