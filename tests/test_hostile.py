@@ -399,6 +399,72 @@ def test_a_study_grid_that_would_fail_its_jobs_is_refused_before_the_parent_run(
     assert str(err.value) == message or str(err.value).startswith(message), str(err.value)
 
 
+# --- a study or a search that fails after its parent run opened ends that run FAILED ---
+
+#: The CLI with one forced fault: ``<module>.<function>`` (``sys.argv[1]``, patched in the sweep's
+#: main process) raises ``sys.argv[2]`` at its ``sys.argv[3]``-th call; the rest is the command.
+FORCED = """
+import importlib, sys
+from hydra.errors import ConfigCompositionException
+from ffrepro.calibration.search import CalibrationError
+where, error, nth = sys.argv[1].rsplit(".", 1), sys.argv[2], int(sys.argv[3])
+owner = importlib.import_module(where[0].rsplit(":", 1)[0])
+if ":" in where[0]:
+    owner = getattr(owner, where[0].rsplit(":", 1)[1])
+real, calls = getattr(owner, where[1]), []
+def forced(*args, **kwargs):
+    calls.append(1)
+    if len(calls) == nth:
+        raise eval(error)
+    return real(*args, **kwargs)
+setattr(owner, where[1], forced)
+from ffrepro.__main__ import main
+sys.argv[1:] = sys.argv[4:]
+main()
+"""
+LOADER = "hydra._internal.config_loader_impl:ConfigLoaderImpl.load_sweep_config"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("command, where, error, code, line", [
+    ("experiment=robustness_smoke", LOADER, "ConfigCompositionException('no such key')", 2,
+     "ffrepro: a job of the study does not compose (experiment=robustness_smoke "
+     "env.generator.seed=1 seed=0 curriculum=off): no such key; MLflow parent run {} ended FAILED"),
+    ("experiment=robustness_smoke", LOADER, "RuntimeError('a bug')", 1,
+     "ffrepro: the sweep stopped on an error; MLflow run {} ended FAILED"),
+    ("experiment=robustness_smoke", "ffrepro.robustness.grid.write_plan",
+     "__import__('ffrepro.store').store.CannotWrite(28, 'No space left on device', 'plan.json')",
+     1, "ffrepro: plan.json: cannot write it (No space left on device); MLflow parent run {} "
+     "ended FAILED"),
+    ("experiment=calibration_smoke", "ffrepro.calibration.search:Search.open",
+     "CalibrationError('calibration.study_name=s: that study searched a, this space is b')", 2,
+     "ffrepro: calibration.study_name=s: that study searched a, this space is b; MLflow parent "
+     "run {} ended FAILED"),
+    ("experiment=calibration_smoke", "ffrepro.calibration.search:Search.launch",
+     "RuntimeError('a bug')", 1,
+     "ffrepro: the sweep stopped on an error; MLflow run {} ended FAILED"),
+])  # fmt: skip
+def test_a_sweep_that_fails_after_its_parent_run_opened_ends_it_failed_in_one_line(
+    tmp_path, command, where, error, code, line
+):
+    """The study's 2nd job does not compose; a bug there; its plan on a full disk; the search's
+    study of another space; a bug in its first launch."""
+    from mlflow.tracking import MlflowClient
+
+    out = subprocess.run(
+        [sys.executable, "-c", FORCED, where, error, "2" if where == LOADER else "1", "-m",
+         command],
+        cwd=tmp_path, env=clean_env(), capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    client = MlflowClient(f"sqlite:///{tmp_path / 'mlflow' / 'mlflow.db'}")
+    (parent,) = client.search_runs([client.get_experiment_by_name("ffrepro").experiment_id])
+    assert parent.data.tags["kind"] == "sweep" and parent.info.status == runs.FAILED
+    assert out.returncode == code, out.stderr[-3000:]
+    assert our_lines(out.stderr)[-1] == line.format(parent.info.run_id), out.stderr[-3000:]
+    if "bug" not in error:  # (a bug keeps its traceback, Hydra's, above the line)
+        assert len(our_lines(out.stderr)) == 1, out.stderr
+
+
 # --- 5. a full disk: one line naming the file, nothing half-written ---
 
 

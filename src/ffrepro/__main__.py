@@ -80,9 +80,16 @@ def _job(cfg: DictConfig) -> None:
 
 
 def main() -> None:
-    """The CLI; SIGINT or SIGTERM outside a job (a sweep's start or end) ends its runs too."""
+    """The CLI; SIGINT or SIGTERM outside a job (a sweep's start or end) ends its runs too, and
+    an error that leaves a sweep's parent run open ends it FAILED."""
     with interrupts.stop_on_signals():
-        _job()
+        try:
+            _job()
+        except BaseException as err:
+            if not isinstance(err, KeyboardInterrupt):  # (an interrupt's runs end KILLED)
+                runs.fail_left_open()
+            raise
+        runs.fail_left_open()  # (a callback's error, which Hydra turns into a warning)
 
 
 if __name__ == "__main__":

@@ -7,7 +7,7 @@ import sys
 import time
 import traceback
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 from hydra.core.hydra_config import HydraConfig
 from hydra.core.utils import JobReturn, JobStatus
@@ -130,7 +130,12 @@ class SweepCallback(Callback):
                                   provenance.git_commit())  # fmt: skip
         run_id = runs.start_sweep(experiment_id, records.sweep_name(config, time.time()), tags,
                                   records.sweep_params(config))  # fmt: skip
-        write_text(sweep_dir / runs.PARENT_FILE, run_id)
+        try:
+            write_text(sweep_dir / runs.PARENT_FILE, run_id)
+        except CannotWrite as err:  # (the jobs could not find their parent run)
+            runs.end_run(run_id, runs.FAILED)
+            print(f"ffrepro: {err}; MLflow parent run {run_id} ended FAILED", file=sys.stderr)
+            sys.exit(1)
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         _hydra_config(config)
@@ -143,13 +148,10 @@ class SweepCallback(Callback):
             try:
                 out = self.build_report(config, sweep_dir, run_id)
             except Exception as err:  # Hydra would turn it into a warning and exit 0
-                runs.end_run(run_id, runs.FAILED)
                 if not isinstance(err, CannotWrite | ConfigError):  # (their line says it all)
                     traceback.print_exc()
                 why = str(err) if isinstance(err, CannotWrite | ConfigError) else repr(err)
-                print(f"ffrepro: the sweep's report failed ({why}); MLflow parent run {run_id} "
-                      "ended FAILED", file=sys.stderr)  # fmt: skip
-                sys.exit(1)
+                stop_sweep(config, f"the sweep's report failed ({why})", 1)
             print(f"sweep: report in {out}")
         runs.end_run(run_id, runs.FINISHED)
         print(f"sweep: MLflow parent run {run_id}")
@@ -159,6 +161,16 @@ class SweepCallback(Callback):
         left; the sweep then builds no report)."""
         if job_return.status == JobStatus.FAILED:
             fail_sweep(config.hydra.sweep.dir, config.tracking)
+
+
+def stop_sweep(config: DictConfig, why: str, code: int) -> NoReturn:
+    """End the sweep's parent run FAILED and exit with ``code`` and one line: ``why``, and the
+    run (a sweeper's error would leave the run RUNNING: Hydra calls no callback then)."""
+    run_id = runs.parent_run_id(config.hydra.sweep.dir)
+    fail_sweep(config.hydra.sweep.dir, config.tracking)
+    ended = f"; MLflow parent run {run_id} ended FAILED" if run_id else ""
+    print(f"ffrepro: {why}{ended}", file=sys.stderr)
+    sys.exit(code)
 
 
 def fail_sweep(sweep_dir: str | Path, tracking_cfg: DictConfig) -> None:

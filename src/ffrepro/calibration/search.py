@@ -32,6 +32,7 @@ from pathlib import Path
 from omegaconf import DictConfig, OmegaConf
 
 from ffrepro.calibration import objective, space
+from ffrepro.store import write_text
 
 OUTCOME = "calibration.json"  # in the sweep's folder: the search's trials and held-out check
 LAKE100 = "lake100"  # a held-out map that is the shipped lake, not a generated one
@@ -372,9 +373,7 @@ class Search:
             "importances": importances(study),
             "wall_s": time.time() - self.started,
         }
-        path = self.sweep_dir / OUTCOME
-        path.write_text(json.dumps(outcome, indent=1, default=_json))
-        return path
+        return write_text(self.sweep_dir / OUTCOME, json.dumps(outcome, indent=1, default=_json))
 
 
 def complete(study) -> int:

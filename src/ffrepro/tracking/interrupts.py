@@ -40,6 +40,10 @@ def opened(run_id: str, end: Callable[[str], None]) -> None:
     _OPEN[run_id] = end
 
 
+def open_runs() -> list[str]:
+    return list(_OPEN)
+
+
 def closed(run_id: str) -> None:
     _OPEN.pop(run_id, None)
 

@@ -179,6 +179,26 @@ def end_run(run_id: str, status: str) -> None:
     interrupts.closed(run_id)
 
 
+def fail_left_open() -> list[str]:
+    """End FAILED, in one line, the runs this process opened and left RUNNING: a sweep cut
+    short by an error after its parent run opened (in the sweeper, or in Hydra between the
+    callbacks, where none ends it). A run another process ended (a worker failing its sweep)
+    is only forgotten. Returns the runs it ended."""
+    ended = []
+    for run_id in interrupts.open_runs():
+        try:
+            if mlflow_client().get_run(run_id).info.status == "RUNNING":
+                end_run(run_id, FAILED)
+                ended.append(run_id)
+        except Exception as err:  # (the store may be what failed)
+            print(f"ffrepro: could not end MLflow run {run_id}: {err}", file=sys.stderr)
+        interrupts.closed(run_id)
+    if ended:
+        print(f"ffrepro: the sweep stopped on an error; MLflow run{'s' if len(ended) > 1 else ''} "
+              f"{', '.join(ended)} ended FAILED", file=sys.stderr)  # fmt: skip
+    return ended
+
+
 def latest_sweep(experiment: str) -> tuple[str, str] | None:
     """``(sweep folder, parent run id)`` of the newest finished sweep in ``experiment``."""
     client = mlflow_client()
