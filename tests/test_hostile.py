@@ -465,6 +465,26 @@ def test_a_sweep_that_fails_after_its_parent_run_opened_ends_it_failed_in_one_li
         assert len(our_lines(out.stderr)) == 1, out.stderr
 
 
+@pytest.mark.skipif(bool(runs.USER_URI), reason="MLFLOW_TRACKING_URI set by the user")
+def test_a_run_left_open_by_an_error_ends_failed_but_not_one_another_process_ended(
+    tmp_path, capsys
+):
+    from mlflow.tracking import MlflowClient
+
+    experiment_id = runs.setup(OmegaConf.create({"root": str(tmp_path), "experiment": "o"}))
+    left = runs.start_sweep(experiment_id, "left open", {}, {})
+    elsewhere = runs.start_sweep(experiment_id, "ended by a worker", {}, {})
+    MlflowClient().set_terminated(elsewhere, runs.FINISHED)
+    capsys.readouterr()
+    assert runs.fail_left_open() == [left]
+    assert capsys.readouterr().err == (
+        f"ffrepro: the sweep stopped on an error; MLflow run {left} ended FAILED\n"
+    )
+    assert MlflowClient().get_run(left).info.status == runs.FAILED
+    assert MlflowClient().get_run(elsewhere).info.status == runs.FINISHED
+    assert runs.fail_left_open() == []  # (both forgotten)
+
+
 # --- 5. a full disk: one line naming the file, nothing half-written ---
 
 
