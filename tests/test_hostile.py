@@ -590,6 +590,29 @@ def test_a_report_on_a_full_disk_names_the_file_and_leaves_the_old_report(tmp_pa
         assert os.listdir(reports) == ["calibration"]
 
 
+@pytest.mark.skipif(bool(runs.USER_URI), reason="MLFLOW_TRACKING_URI set by the user")
+@pytest.mark.parametrize("how", ["artifacts", "store_entries"])  # (an entry: copied, not linked)
+def test_mlflows_copy_on_a_full_artifact_store_is_one_line_and_fails_the_run(tmp_path, how):
+    from mlflow.tracking import MlflowClient
+
+    from ffrepro.store import CannotWrite
+
+    big = tmp_path / "big.npz"
+    big.write_bytes(np.random.default_rng(0).bytes(800_000))
+    with small_filesystem(tmp_path / "ml" / "artifacts", "size=64k") as store:
+        experiment_id = runs.setup(OmegaConf.create({"root": str(tmp_path / "ml"),
+                                                         "experiment": "full"}))  # fmt: skip
+        logged = records.Logged(**{how: [(big, "runtime")]})
+        with pytest.raises(CannotWrite) as err:
+            with runs.job_run(experiment_id, "full", {}) as run_id:
+                runs.log(run_id, logged)
+        folder = store / run_id / "artifacts" / "runtime"
+        assert str(err.value) == (f"{folder / 'big.npz'}: cannot write it (No space left on "
+                                  f"device; MLflow's copy of {big})")  # fmt: skip
+        assert MlflowClient().get_run(run_id).info.status == runs.FAILED
+        assert [p for p in store.rglob("*") if p.is_file()] == []  # nothing half-copied
+
+
 # --- 5. a damaged or empty MLflow database ---
 
 

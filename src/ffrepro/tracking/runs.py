@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING
 
 from omegaconf import DictConfig
 
+from ffrepro.store import CannotWrite
 from ffrepro.tracking import interrupts
 from ffrepro.tracking.interrupts import KILLED, raise_pending, release_interrupted
 from ffrepro.tracking.reaping import process_tags, reap_dead_runs, store_lock
@@ -290,12 +291,25 @@ def log(run_id: str, logged: Logged) -> None:
         batch_tags, tags = tags[:size], tags[size:]
         client.log_batch(run_id, metrics=batch, params=batch_params, tags=batch_tags)
     for path, folder in logged.artifacts:
-        client.log_artifact(run_id, str(path), folder)
+        _copy(client, run_id, Path(path), folder)
     if logged.store_entries:
         root = _local_artifacts(client, run_id)
         for path, folder in logged.store_entries:
             if root is None or not _hard_link(Path(path), root / (folder or "")):
-                client.log_artifact(run_id, str(path), folder)
+                _copy(client, run_id, Path(path), folder)
+
+
+def _copy(client: MlflowClient, run_id: str, path: Path, folder: str | None) -> None:
+    """MLflow's copy of ``path`` into the run's artifacts; an ``OSError`` (a full disk) is
+    :class:`~ffrepro.store.CannotWrite` naming where the copy was to go and the file. MLflow
+    writes a temporary file and renames it: no partial copy is left under the file's name."""
+    try:
+        client.log_artifact(run_id, str(path), folder)
+    except OSError as err:
+        root = _local_artifacts(client, run_id) or client.get_run(run_id).info.artifact_uri
+        where = f"{root}/{folder + '/' if folder else ''}{path.name}"
+        why = f"{err.strerror or err}; MLflow's copy of {path}"
+        raise CannotWrite(err.errno, why, where) from None
 
 
 def _local_artifacts(client: MlflowClient, run_id: str) -> Path | None:
