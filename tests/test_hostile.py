@@ -2,6 +2,7 @@
 the reaping race, hangs, values whose arithmetic overflows, faults that left raw tracebacks."""
 
 import contextlib
+import functools
 import http.server
 import os
 import string
@@ -15,6 +16,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
 from ffrepro import config, memory
@@ -23,6 +25,7 @@ from ffrepro.envs.maps import MapError, load_map
 from ffrepro.store import NotFinite, finite
 from ffrepro.sweep import report_dir
 from ffrepro.tracking import reaping, records, runs
+from conftest import CONF
 from test_faults import TINY, clean_env, ffrepro, our_lines
 
 # --- 1. path traversal ---
@@ -80,6 +83,44 @@ def test_no_report_name_lands_outside_report_dir(tmp_path_factory, name):
         return
     assert out.resolve().is_relative_to(root.resolve())
     assert "\x00" not in str(out)
+
+
+@functools.cache
+def calibration_cfg():
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        return compose("config", overrides=["experiment=calibration_smoke"])
+
+
+@settings(max_examples=300, deadline=None)
+@given(name=NAMES)
+def test_no_calibration_study_lands_outside_the_stores_calibration_folder(tmp_path_factory, name):
+    """``calibration.study_name`` names the Optuna study's SQLite file in the result store."""
+    from ffrepro.calibration.search import CalibrationError, check, storage
+
+    store = tmp_path_factory.getbasetemp() / "hyp" / "store"
+    cfg = calibration_cfg().copy()
+    cfg.paths.store, cfg.calibration.study_name = str(store), name
+    try:
+        check(cfg.calibration)
+    except CalibrationError as err:
+        assert str(err).startswith("calibration.study_name=") and "\n" not in str(err)
+        return
+    path = Path(storage(cfg).removeprefix("sqlite:///"))
+    assert path.resolve().is_relative_to((store / "calibration").resolve())
+    assert path.name.endswith(".db") and "\x00" not in str(path)
+
+
+def test_a_calibration_study_through_a_link_out_of_the_store_is_refused(tmp_path):
+    from ffrepro.calibration.search import storage
+
+    (tmp_path / "store" / "calibration").mkdir(parents=True)
+    (tmp_path / "store" / "calibration" / "out").symlink_to(tmp_path)
+    cfg = calibration_cfg().copy()
+    cfg.paths.store, cfg.calibration.study_name = str(tmp_path / "store"), "out/x"
+    with pytest.raises(ConfigError, match="^calibration.study_name='out/x': leads outside"):
+        storage(cfg)
+    cfg.calibration.study_name = "a/b"  # nests
+    assert storage(cfg) == f"sqlite:///{tmp_path / 'store' / 'calibration' / 'a' / 'b'}.db"
 
 
 def test_check_paths_refuses_a_report_name_outside_before_writing(tmp_path, monkeypatch):

@@ -32,6 +32,7 @@ from pathlib import Path
 from omegaconf import DictConfig, OmegaConf
 
 from ffrepro.calibration import objective, space
+from ffrepro.config import inside, unsafe_name
 from ffrepro.store import write_text
 
 OUTCOME = "calibration.json"  # in the sweep's folder: the search's trials and held-out check
@@ -58,6 +59,10 @@ def check(cal: DictConfig) -> list[space.Reading]:
             if str(m) != LAKE100 and (isinstance(m, bool) or not isinstance(m, int)):
                 raise CalibrationError(f"calibration.{key}: {m!r} is neither a generator seed "
                                        f"(an integer) nor {LAKE100}")  # fmt: skip
+    name = str(cal.get("study_name"))  # (its SQLite file's: <store>/calibration/<name>.db)
+    why = unsafe_name(name) or (None if Path(name).name else "must name a file (a/b nests)")
+    if why is not None:
+        raise CalibrationError(f"calibration.study_name={cal.get('study_name')!r}: {why}")
     tests = cal.get("heldout_tests")
     if tests is not None and (isinstance(tests, bool) or not isinstance(tests, int) or tests < 1):
         raise CalibrationError(f"calibration.heldout_tests={tests!r}: must be an integer >= 1, "
@@ -70,6 +75,15 @@ def check(cal: DictConfig) -> list[space.Reading]:
         return space.readings(cal.space)
     except space.SpaceError as err:
         raise CalibrationError(str(err)) from None
+
+
+def storage(config: DictConfig) -> str:
+    """The Optuna study's SQLite URI, ``<store>/calibration/<study_name>.db``, never outside
+    ``<store>/calibration`` (a name through a link out: :class:`~ffrepro.config.ConfigError`)."""
+    folder = Path(str(config.paths.store)).expanduser() / "calibration"
+    path = inside(folder, str(config.calibration.study_name), "calibration.study_name")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return f"sqlite:///{path}.db"
 
 
 def check_defaults(config: DictConfig, readings: list[space.Reading]) -> None:
@@ -168,11 +182,6 @@ class Search:
 
     # --- the Optuna study ---
 
-    def storage(self) -> str:
-        folder = Path(str(self.config.paths.store)).expanduser() / "calibration"
-        folder.mkdir(parents=True, exist_ok=True)
-        return f"sqlite:///{folder / self.cal.study_name}.db"
-
     def open(self):
         import optuna
 
@@ -181,8 +190,9 @@ class Search:
             seed=self.cal.sampler_seed, n_startup_trials=self.cal.startup_trials,
             constant_liar=True,
         )  # fmt: skip
-        study = optuna.create_study(study_name=str(self.cal.study_name), storage=self.storage(),
-                                    sampler=sampler, direction="minimize", load_if_exists=True)
+        study = optuna.create_study(study_name=str(self.cal.study_name),
+                                    storage=storage(self.config), sampler=sampler,
+                                    direction="minimize", load_if_exists=True)  # fmt: skip
         known = {r.name for r in self.readings}
         stored = study.user_attrs.get("space")
         if stored is not None and set(stored) != known:
@@ -355,7 +365,7 @@ class Search:
         fitted_defaults = next((t for t in complete if t.params == defaults), None)
         outcome = {
             "study_name": str(self.cal.study_name),
-            "storage": self.storage(),
+            "storage": storage(self.config),
             "sampler": f"TPESampler(seed={self.cal.sampler_seed}, "
                        f"n_startup_trials={self.cal.startup_trials}, constant_liar=True)",
             "space": OmegaConf.to_container(self.cal.space, resolve=True),
