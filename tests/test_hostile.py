@@ -14,18 +14,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hydra import compose, initialize_config_dir
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
-from ffrepro import config, memory
+from ffrepro import CONF_DIR, config, memory
 from ffrepro.config import ConfigError, check_paths, validate
 from ffrepro.envs.maps import MapError, load_map
 from ffrepro.store import NotFinite, finite
 from ffrepro.sweep import report_dir
 from ffrepro.tracking import reaping, records, runs
-from conftest import CONF
 from test_faults import TINY, clean_env, ffrepro, our_lines
 
 # --- 1. path traversal ---
@@ -87,7 +86,7 @@ def test_no_report_name_lands_outside_report_dir(tmp_path_factory, name):
 
 @functools.cache
 def calibration_cfg():
-    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         return compose("config", overrides=["experiment=calibration_smoke"])
 
 

@@ -140,8 +140,9 @@ def build(sweep_dir: Path, out: Path, metrics_cfg, report_cfg) -> Report:
     """Every report file for the sweep in ``sweep_dir``, written into ``out`` whole
     (:func:`~ffrepro.store.folder_replaced`: a file it does not write stays as it was)."""
     jobs = load_jobs(sweep_dir)
+    tables = sweep_tables(jobs, metrics_cfg)
+    claims = judge(tables, metrics_cfg.claims)
     with folder_replaced(out) as draft:
-        tables = sweep_tables(jobs, metrics_cfg)
         files = write_table(tables.table2, draft / "table2", metrics_cfg.confidence,
                             jobs[0].cfg.env.max_episode_steps)  # fmt: skip
         files += write_convergence(tables.convergence, draft / "convergence", metrics_cfg)
@@ -156,7 +157,6 @@ def build(sweep_dir: Path, out: Path, metrics_cfg, report_cfg) -> Report:
             files += [drawn] if drawn else []
         else:
             (draft / "fig9.png").unlink(missing_ok=True)
-        claims = judge(tables, metrics_cfg.claims)
         files.append(write_summary(draft, tables, claims, jobs, metrics_cfg.confidence))
     return Report(files=[out / f.relative_to(draft) for f in files], tables=tables, claims=claims,
                   confidence=metrics_cfg.confidence)  # fmt: skip
