@@ -19,6 +19,7 @@ from ffrepro.report.jobs import JobData
 os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")  # as the CLI sets it (ffrepro.__main__)
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
+CLUSTER_TESTS = Path(__file__).resolve().parent / "cluster"
 
 
 @pytest.fixture(scope="module")
@@ -55,6 +56,60 @@ def mlflow_server(tmp_path_factory):
         except subprocess.TimeoutExpired:
             os.killpg(server.pid, signal.SIGKILL)
             server.wait(timeout=15)
+
+
+@dataclasses.dataclass(frozen=True)
+class Ran:
+    """A sweep run once for the session: its working folder (the MLflow and result stores are
+    there), what it printed, its report's folder."""
+
+    folder: Path
+    stdout: str
+    report: Path
+
+
+def _ran_once(tmp_path_factory, name: str, *args: str) -> Ran:
+    from test_pipeline import ffrepro  # the CLI in a subprocess
+
+    folder = tmp_path_factory.mktemp(name)
+    out = ffrepro("-m", *args, cwd=folder)
+    (report,) = (folder / "reports").iterdir()
+    return Ran(folder, out.stdout, report)
+
+
+# Sweeps that several tests check, each a different part of what it left: run once a session.
+# A test that changes a file in one changes none that another test reads.
+
+
+#: Under pytest-xdist (``-n 2 --dist loadgroup``, as CI runs the suite) the tests that share a
+#: fixture's sweep run in one worker, the fixture's group; the cluster tests (one SLURM node)
+#: with the sweeps they compare with.
+XDIST_GROUPS = {"smoke_sweep": "sweeps", "robustness_smoke_study": "sweeps",
+                "basic_launcher_sweep": "launchers"}  # fmt: skip
+
+
+def pytest_collection_modifyitems(config, items):
+    if not config.pluginmanager.hasplugin("xdist"):
+        return
+    for item in items:
+        groups = {XDIST_GROUPS[name] for name in item.fixturenames if name in XDIST_GROUPS}
+        if item.path.is_relative_to(CLUSTER_TESTS):
+            groups.add("sweeps")
+        if groups:
+            (group,) = groups
+            item.add_marker(pytest.mark.xdist_group(group))
+
+
+@pytest.fixture(scope="session")
+def smoke_sweep(tmp_path_factory) -> Ran:
+    """``python -m ffrepro -m experiment=smoke`` (its report in reports/<sweep folder>)."""
+    return _ran_once(tmp_path_factory, "smoke-sweep", "experiment=smoke")
+
+
+@pytest.fixture(scope="session")
+def robustness_smoke_study(tmp_path_factory) -> Ran:
+    """``python -m ffrepro -m experiment=robustness_smoke`` (reports/robustness_smoke)."""
+    return _ran_once(tmp_path_factory, "robustness-smoke", "experiment=robustness_smoke")
 
 
 @pytest.fixture

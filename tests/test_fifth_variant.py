@@ -24,12 +24,14 @@ def section(summary: str, title: str) -> list[str]:
 
 
 @pytest.mark.slow
-def test_a_fifth_variant_shows_everywhere_and_changes_no_verdict(tmp_path, make_cfg, monkeypatch):
-    ffrepro("-m", "experiment=smoke", "report.name=four", cwd=tmp_path)
+def test_a_fifth_variant_shows_everywhere_and_changes_no_verdict(
+    tmp_path, make_cfg, monkeypatch, smoke_sweep
+):
     ffrepro("-m", "experiment=smoke", "agent=[all,shielded_adaptive]", "report.name=five",
             cwd=tmp_path)  # fmt: skip
-    four, five = (tmp_path / "reports" / name for name in ("four", "five"))
-    summaries = {out.name: (out / "summary.md").read_text() for out in (four, five)}
+    four, five = smoke_sweep.report, tmp_path / "reports" / "five"
+    summaries = {name: (out / "summary.md").read_text() for name, out in
+                 (("four", four), ("five", five))}  # fmt: skip
     assert section(summaries["four"], "## Claims") == section(summaries["five"], "## Claims")
     with open(four / "table2.csv") as a, open(five / "table2.csv") as b:
         rows4, rows5 = list(csv.DictReader(a)), list(csv.DictReader(b))

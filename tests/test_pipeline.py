@@ -135,15 +135,14 @@ def check_smoke_sweep(client: MlflowClient) -> tuple:
 
 
 @pytest.mark.slow
-def test_smoke_sweep_records_parent_children_metrics_and_artifacts(tmp_path):
-    out = ffrepro("-m", "experiment=smoke", cwd=tmp_path)
-    assert "MLflow parent run" in out.stdout
-    client = client_for(tmp_path)
+def test_smoke_sweep_records_parent_children_metrics_and_artifacts(smoke_sweep):
+    assert "MLflow parent run" in smoke_sweep.stdout
+    client = client_for(smoke_sweep.folder)
     check_smoke_sweep(client)
     # the artifacts sit beside the database, not in the working directory's mlruns/
     experiment = client.get_experiment_by_name("ffrepro")
-    assert experiment.artifact_location == (tmp_path / "mlflow" / "artifacts").as_uri()
-    assert not (tmp_path / "mlruns").exists()
+    assert experiment.artifact_location == (smoke_sweep.folder / "mlflow" / "artifacts").as_uri()
+    assert not (smoke_sweep.folder / "mlruns").exists()
 
 
 @pytest.mark.slow
@@ -227,15 +226,23 @@ def test_a_job_that_stops_fails_its_sweep_and_latest_skips_that_sweep(tmp_path):
     assert out.returncode == 1 and "no finished sweep" in out.stderr
 
 
+LAUNCHED = [*TINY, "seed=0,1"]  # the sweep each launcher runs
+
+
+@pytest.fixture(scope="module")
+def basic_launcher_sweep(tmp_path_factory) -> Path:
+    """The folder (and store) where :data:`LAUNCHED` ran under the basic launcher."""
+    basic = tmp_path_factory.mktemp("basic")
+    ffrepro("-m", *LAUNCHED, "hydra/launcher=basic", cwd=basic)
+    return basic
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("launcher", ["parallel", "joblib", "submitit_local"])
-def test_launchers_give_the_numbers_of_the_basic_launcher(tmp_path, launcher):
-    sweep = [*TINY, "seed=0,1"]
-    basic, other = tmp_path / "basic", tmp_path / launcher  # separate stores: no cache sharing
-    basic.mkdir()
-    other.mkdir()
-    ffrepro("-m", *sweep, "hydra/launcher=basic", cwd=basic)
-    ffrepro("-m", *sweep, f"hydra/launcher={launcher}", cwd=other)
+def test_launchers_give_the_numbers_of_the_basic_launcher(tmp_path, launcher,
+                                                           basic_launcher_sweep):
+    basic, other = basic_launcher_sweep, tmp_path  # separate stores: no cache sharing
+    ffrepro("-m", *LAUNCHED, f"hydra/launcher={launcher}", cwd=other)
 
     def numbers(cwd):
         return {
@@ -267,9 +274,8 @@ REPORT_FILES = (
 
 
 @pytest.mark.slow
-def test_the_sweep_report_has_every_file_with_finite_numbers_and_rebuilds_on_demand(tmp_path):
-    ffrepro("-m", "experiment=smoke", "report.name=smoke", cwd=tmp_path)
-    out = tmp_path / "reports" / "smoke"
+def test_the_sweep_report_has_every_file_with_finite_numbers_and_rebuilds_on_demand(smoke_sweep):
+    cwd, out = smoke_sweep.folder, smoke_sweep.report
     for name in REPORT_FILES:
         assert (out / name).stat().st_size > 100, name
     with open(out / "table2.csv") as handle:
@@ -283,23 +289,22 @@ def test_the_sweep_report_has_every_file_with_finite_numbers_and_rebuilds_on_dem
         assert claim in summary
     # on demand, from MLflow's latest sweep, into another folder; Fig. 9 from the trace the CL
     # job stored, also without the sweep's pretraining in the store (a code edit changes its key)
-    (out / "summary.md").unlink()
-    assert len(list(tmp_path.glob("multirun/*/*/*/fig9.npz"))) == 1  # the CL job's
-    for stored in (tmp_path / ".ffrepro" / "pretrain").glob("*.npz"):
+    assert len(list(cwd.glob("multirun/*/*/*/fig9.npz"))) == 1  # the CL job's
+    for stored in (cwd / ".ffrepro" / "pretrain").glob("*.npz"):
         stored.unlink()
-    again = ffrepro("stage=report", "report.name=again", cwd=tmp_path)
+    again = ffrepro("stage=report", "report.name=again", cwd=cwd)
     assert "report of" in again.stdout
-    assert (tmp_path / "reports" / "again" / "summary.md").exists()
-    assert (tmp_path / "reports" / "again" / "fig9.png").exists()
+    assert (cwd / "reports" / "again" / "summary.md").exists()
+    assert (cwd / "reports" / "again" / "fig9.png").exists()
     # without the trace either, no fig9, and nothing is pretrained
-    for trace in tmp_path.glob("multirun/*/*/*/fig9.npz"):
+    for trace in cwd.glob("multirun/*/*/*/fig9.npz"):
         trace.unlink()
-    third = ffrepro("stage=report", "report.name=again", cwd=tmp_path)  # rebuilt in place
+    third = ffrepro("stage=report", "report.name=again", cwd=cwd)  # rebuilt in place
     assert "fig9 left out" in third.stdout
-    assert (tmp_path / "reports" / "again" / "fig8.png").exists()
-    assert not (tmp_path / "reports" / "again" / "fig9.png").exists()  # the old one is gone
-    assert not list((tmp_path / ".ffrepro" / "pretrain").glob("*.npz"))
-    client, runs = runs_of(tmp_path)
+    assert (cwd / "reports" / "again" / "fig8.png").exists()
+    assert not (cwd / "reports" / "again" / "fig9.png").exists()  # the old one is gone
+    assert not list((cwd / ".ffrepro" / "pretrain").glob("*.npz"))
+    client, runs = runs_of(cwd)
     parent = next(r for r in runs if r.data.tags.get("kind") == "sweep")
     assert "report/summary.md" in artifact_paths(client, parent.info.run_id)
     # rebuilt twice, the sweep's Table 2 is still one row per variant (log_table would append)

@@ -5,7 +5,6 @@ the store on a folder every "node" sees (docs/cluster.md)."""
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -50,14 +49,6 @@ def finished(process: subprocess.Popen, timeout: float) -> tuple[int, str]:
     return process.returncode, err
 
 
-def local(work: Path, *overrides: str) -> None:
-    """The same sweep on this machine (the default parallel launcher, the embedded store)."""
-    work.mkdir()
-    subprocess.run([sys.executable, "-m", "ffrepro", "-m", *overrides], cwd=work, check=True,
-                   env=env_for(FFREPRO_STORE=str(work / "store")), capture_output=True,
-                   timeout=900)  # fmt: skip
-
-
 def slurm_states(sweep: Path) -> dict[str, str]:
     """SLURM's state of each job submitit ran for the sweep (its ``.submitit/<job id>``)."""
     ids = [p.name for p in (sweep / ".submitit").iterdir() if p.is_dir() and "_" in p.name]
@@ -76,13 +67,16 @@ def sweep_runs(client: MlflowClient, sweep: Path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("experiment", ["smoke", "robustness_smoke"])
+@pytest.mark.parametrize("experiment, local", [("smoke", "smoke_sweep"),
+                                               ("robustness_smoke", "robustness_smoke_study")])
 def test_a_sweep_on_slurm_reaches_the_server_and_gives_the_local_tables(
-    tmp_path, mlflow_server, experiment
+    tmp_path, mlflow_server, experiment, local, request
 ):
+    """The sweep on SLURM, and its ``local`` run on this machine (the default parallel launcher,
+    the embedded store: conftest.py's, which other tests check too)."""
     uri, _ = mlflow_server
+    local = request.getfixturevalue(local).report
     reports = [f"experiment={experiment}", f"report.name={experiment}"]
-    local(tmp_path / "local", *reports, f"report.dir={tmp_path / 'local' / 'reports'}")
     sweep, shared = tmp_path / "sweep", tmp_path / "shared"  # (every node sees /tmp here)
     code, err = finished(cluster(uri, shared / "store", *reports, f"hydra.sweep.dir={sweep}",
                                  f"report.dir={shared / 'reports'}"), 900)  # fmt: skip
@@ -94,12 +88,11 @@ def test_a_sweep_on_slurm_reaches_the_server_and_gives_the_local_tables(
     assert parent.info.status == "FINISHED"
     assert sorted(r.info.status for r in children) == ["FINISHED"] * len(jobs)
     assert {r.data.tags["slurm_job"] for r in children} == set(states)  # each run's SLURM job
-    tables = sorted(p.name for p in (tmp_path / "local" / "reports" / experiment).glob("*.csv"))
+    tables = sorted(p.name for p in local.glob("*.csv"))
     assert "table2.csv" in tables
     for name in tables:
         on_slurm = shared / "reports" / experiment / name
-        assert on_slurm.read_bytes() == (tmp_path / "local" / "reports" / experiment / name
-                                         ).read_bytes(), name  # fmt: skip
+        assert on_slurm.read_bytes() == (local / name).read_bytes(), name
 
 
 @pytest.mark.slow

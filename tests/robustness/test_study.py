@@ -180,14 +180,14 @@ def test_a_level_that_ran_some_variants_is_completed_with_the_defaults_others():
 
 
 @pytest.mark.slow
-def test_the_smoke_study_end_to_end_then_again_from_the_store(tmp_path):
-    out = ffrepro("-m", "experiment=robustness_smoke", cwd=tmp_path)
-    assert "study: 10 of 10 jobs done" in out.stdout
-    report = tmp_path / "reports" / "robustness_smoke"
+def test_the_smoke_study_end_to_end_then_again_from_the_store(robustness_smoke_study):
+    cwd, report = robustness_smoke_study.folder, robustness_smoke_study.report
+    assert "study: 10 of 10 jobs done" in robustness_smoke_study.stdout
+    assert report == cwd / "reports" / "robustness_smoke"
     for name in ("claims.csv", "claims_by_map.csv", "table2.csv", "claims.png", "summary.md",
                  "README.md", "run.json"):  # fmt: skip
         assert (report / name).is_file(), name
-    (sweep,) = tmp_path.glob("multirun/*/*")
+    (sweep,) = cwd.glob("multirun/*/*")
     assert not list(sweep.glob("*/*.png")) and not list(sweep.glob("*/fig9.npz"))  # switched off
     with open(report / "claims.csv", newline="") as handle:
         rows = list(csv.DictReader(handle))
@@ -216,7 +216,7 @@ def test_the_smoke_study_end_to_end_then_again_from_the_store(tmp_path):
     run = json.loads((report / "run.json").read_text())
     assert run["jobs"] == 10 and run["maps"] == {"replication": [1, 2], "factors": [1, 2]}
     # in MLflow: each job named by its map and factor level, the claim counts on the parent
-    client = MlflowClient(f"sqlite:///{tmp_path / 'mlflow' / 'mlflow.db'}")
+    client = MlflowClient(f"sqlite:///{cwd / 'mlflow' / 'mlflow.db'}")
     found = client.search_runs([client.get_experiment_by_name("ffrepro").experiment_id])
     (parent,) = [r for r in found if r.data.tags.get("kind") == "sweep"]
     names = {r.info.run_name for r in found if r is not parent}
@@ -235,15 +235,15 @@ def test_the_smoke_study_end_to_end_then_again_from_the_store(tmp_path):
     assert "holds on" in summary and "Clopper-Pearson" in summary
     # again: every job's runtime results come from the store, and the report is the same
     first = (report / "claims.csv").read_text()
-    ffrepro("-m", "experiment=robustness_smoke", cwd=tmp_path)
+    ffrepro("-m", "experiment=robustness_smoke", cwd=cwd)
     run = json.loads((report / "run.json").read_text())
     assert run["jobs_runtime_from_store"] == 10
     assert (report / "claims.csv").read_text() == first
     # the replication alone, on map 2 (from the store): no factor's job, no factor in the report
     out = ffrepro("-m", "experiment=robustness_smoke", "study.maps=[2]", "study.factors=null",
-                  "report.name=replication", cwd=tmp_path)  # fmt: skip
+                  "report.name=replication", cwd=cwd)  # fmt: skip
     assert "study: 2 of 2 jobs done" in out.stdout
-    alone = tmp_path / "reports" / "replication"
+    alone = cwd / "reports" / "replication"
     with open(alone / "claims.csv", newline="") as handle:
         assert {(r["factor"], r["level"]) for r in csv.DictReader(handle)} == {("defaults", "")}
     run = json.loads((alone / "run.json").read_text())
