@@ -41,11 +41,9 @@ def test_the_warmups_job_is_a_valid_config_of_a_few_episodes(make_cfg):
 
 @pytest.mark.slow
 def test_after_the_warmup_a_job_compiles_nothing(tmp_path):
-    """On an empty Numba cache the warm-up compiles both halves; a sweep of a job of each
-    curriculum (the small lake: the same types as the paper's) then loads every loop from the
-    cache and saves none (Numba's NUMBA_DEBUG_CACHE says which). The jobs run in one process
-    (the basic launcher): a loop the second needs that the first did not load compiles, and is
-    saved, there too."""
+    """On an empty Numba cache the warm-up compiles both halves; a job of both curricula (the
+    small lake: the same types as the paper's) then loads every loop from the cache and saves
+    none (Numba's NUMBA_DEBUG_CACHE says which)."""
     assert _run(["-c", COLD], tmp_path).stdout.strip() == "True"
     _run(["-m", "ffrepro.warmup"], tmp_path)
     assert _run(["-c", COLD], tmp_path).stdout.strip() == "False"
@@ -55,13 +53,12 @@ def test_after_the_warmup_a_job_compiles_nothing(tmp_path):
                     ignore=shutil.ignore_patterns("__pycache__"))  # fmt: skip
     clone = _run(["-c", COLD + "; print(ffrepro.__file__)"], tmp_path, PYTHONPATH=str(elsewhere))
     assert clone.stdout.split() == ["True", str(elsewhere / "ffrepro" / "__init__.py")]
-    sweep = ["-m", "ffrepro", "-m", "experiment=smoke", "tests=1", "curriculum=on,off",
-             "hydra/launcher=basic", "report.fig9_episodes_per_period=5",
-             f"paths.store={tmp_path / 'store'}"]  # fmt: skip
-    out = _run(sweep, tmp_path, NUMBA_DEBUG_CACHE="1")
-    assert len(list(tmp_path.glob("multirun/*/*/*/summary.json"))) == 2
-    saved = [line for line in out.stdout.splitlines() if "[cache] data saved" in line]
-    loaded = [line for line in out.stdout.splitlines() if "[cache] data loaded" in line]
-    assert not saved, saved
-    assert any("runtime_steps" in line for line in loaded)
-    assert any("pretrain_steps" in line for line in loaded)
+    job = ["-m", "ffrepro", "experiment=smoke", "tests=1", "report.fig9_episodes_per_period=5",
+           f"paths.store={tmp_path / 'store'}"]  # fmt: skip
+    for curriculum in ("on", "off"):
+        out = _run([*job, f"curriculum={curriculum}"], tmp_path, NUMBA_DEBUG_CACHE="1")
+        saved = [line for line in out.stdout.splitlines() if "[cache] data saved" in line]
+        loaded = [line for line in out.stdout.splitlines() if "[cache] data loaded" in line]
+        assert not saved, saved
+        assert any("runtime_steps" in line for line in loaded)
+        assert any("pretrain_steps" in line for line in loaded)
