@@ -4,4 +4,5 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 python -m pip install --quiet --disable-pip-version-check -c constraints.txt -e ".[dev]"
+python -m ffrepro.warmup  # the Numba cache compiled once, not by the first jobs of each worker
 python -m pytest "$@"
