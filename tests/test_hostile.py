@@ -102,6 +102,36 @@ def test_a_job_folder_outside_its_sweep_folder_is_refused(tmp_path, subdir):
     assert config.unsafe_name("${hydra.job.num}") is None
 
 
+@pytest.mark.parametrize("report_name, subdir, message", [
+    ("..", "${hydra.job.num}", "report.name='..': must be a name inside the folder"),
+    (None, "../x", "hydra.sweep.subdir='../x': must be a name inside the folder"),
+])  # fmt: skip
+def test_a_sweep_whose_folders_lead_outside_stops_before_the_fork_server_and_mlflow(
+    tmp_path, monkeypatch, capsys, report_name, subdir, message
+):
+    """The folders are checked first: a refusal took 45 s under load, after the fork server's
+    imports and MLflow's tables."""
+    from ffrepro import sweep
+
+    def reached(*args):
+        raise AssertionError("the fork server or MLflow was reached")
+
+    monkeypatch.setattr(sweep, "_hydra_config", lambda config: None)
+    monkeypatch.setattr(sweep.workers, "start_early", reached)
+    monkeypatch.setattr(sweep.runs, "setup", reached)
+    monkeypatch.setattr(runs, "USER_URI", None)
+    cfg = OmegaConf.create({
+        "paths": {"store": str(tmp_path / "store")}, "tracking": {"root": str(tmp_path / "ml")},
+        "report": {"dir": str(tmp_path / "reports"), "name": report_name},
+        "hydra": {"sweep": {"dir": str(tmp_path / "multirun"), "subdir": subdir}},
+    })  # fmt: skip
+    with pytest.raises(SystemExit) as stopped:
+        sweep.SweepCallback().on_multirun_start(cfg)
+    assert stopped.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"ffrepro: {message}") and err.count("\n") == 1
+
+
 # --- 2. the reaping race ---
 
 
@@ -250,12 +280,15 @@ def test_the_cli_stops_before_any_compute_on_a_stalled_or_foreign_server(
         ("shield.feedback_shield=-1e308", "shield.feedback_shield=-1e+308: must be at most in"),
         ("model.learning_rate=1e12", "model.learning_rate=1000000000000.0: must be at most in"),
         ("curriculum.enabled=maybe", "curriculum.enabled='maybe': must be true or false"),
-        ("curriculum.dense_scale=-1", "curriculum.dense_scale=-1: must be a finite number in"),
+        ("curriculum.dense_scale=-1", "curriculum.dense_scale=-1: must be a number in [0.0, 10"),
+        # the probe: the other curriculum's counts are checked too
+        ("curriculum.episodes=-1", "curriculum.episodes=-1: must be an integer in [1, "),
+        ("curriculum=off curriculum.n_e=0", "curriculum.n_e=0: must be an integer in [1, "),
     ],
 )
 def test_a_count_or_value_beyond_its_bound_is_refused_in_one_line(make_cfg, override, message):
     with pytest.raises(ConfigError) as err:
-        validate(make_cfg(override))
+        validate(make_cfg(*override.split()))
     assert str(err.value).startswith(message) and "\n" not in str(err.value), str(err.value)
 
 
@@ -295,8 +328,9 @@ def test_an_empty_store_or_experiment_is_refused_not_taken_for_the_working_direc
                             "report": {"dir": str(tmp_path / "r"), "name": None}})  # fmt: skip
     with pytest.raises(ConfigError, match=r"^FFREPRO_STORE= \(paths.store\): is empty"):
         check_paths(cfg)
-    with pytest.raises(runs.TrackingError, match="^tracking.experiment='': must be a name"):
-        runs.setup(OmegaConf.create({"root": str(tmp_path / "ml"), "experiment": ""}))
+    for name in ("", "a\x00b", "a\nb"):  # (MLflow takes a NUL, the probe found)
+        with pytest.raises(runs.TrackingError, match="^tracking.experiment=.*: must be a name"):
+            runs.setup(OmegaConf.create({"root": str(tmp_path / "ml"), "experiment": name}))
     assert not (tmp_path / "ml").exists()
 
 

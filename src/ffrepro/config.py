@@ -41,6 +41,8 @@ def _number(cfg, key, low, high, low_open=False, integer=False):
     """A finite number (an integer if ``integer``) in ``[low, high]`` (``(low, ...`` if
     ``low_open``); an infinite bound only means no bound."""
     value = _get(cfg, key)
+    high = min(high, MOST.get(key, high), LARGEST.get(key, high))  # (the message gives them)
+    low = max(low, -LARGEST.get(key, -low))
     ok = isinstance(value, int | float) and not isinstance(value, bool)
     ok = ok and (not integer or isinstance(value, int)) and math.isfinite(value)
     ok = ok and (value > low if low_open else value >= low) and value <= high
@@ -123,12 +125,10 @@ def _validate(cfg: DictConfig) -> None:
         raise ConfigError(
             f"curriculum.dense_reward={c.dense_reward!r}: allowed are {', '.join(DENSE_REWARDS)}"
         )
-    if c.enabled:
-        for key in ("n_e", "tasks"):
-            _number(cfg, f"curriculum.{key}", 1, inf, integer=True)
-        _number(cfg, "curriculum.episodes_after", 0, inf, integer=True)
-    else:
-        _number(cfg, "curriculum.episodes", 1, inf, integer=True)
+    used = ("n_e", "tasks", "episodes_after") if c.enabled else ("episodes",)
+    for key in ("n_e", "tasks", "episodes_after", "episodes"):  # the other curriculum's: null,
+        if key in used or c[key] is not None:  # or a value it could run
+            _number(cfg, f"curriculum.{key}", int(key != "episodes_after"), inf, integer=True)
     for key in ("step", "wall", "hole", "goal"):
         _number(cfg, f"env.rewards.{key}", -inf, inf)
     rewards = cfg.env.rewards

@@ -114,13 +114,13 @@ class SweepCallback(Callback):
         except runs.TrackingError as err:
             print(f"ffrepro: {err}", file=sys.stderr)
             sys.exit(1)
-        workers.start_early(config)  # (it imports while this process opens the parent run)
         _hydra_config(config)
         try:  # Hydra turns a callback's exception into a warning and launches the jobs anyway
-            experiment_id = runs.setup(config.tracking)
-            check_paths(config, report=True)
+            check_paths(config, report=True)  # (first: before the seconds of what follows)
             subdir = OmegaConf.to_container(config.hydra.sweep, resolve=False)["subdir"]
             inside(config.hydra.sweep.dir, str(subdir), "hydra.sweep.subdir")
+            workers.start_early(config)  # (it imports while this process opens the parent run)
+            experiment_id = runs.setup(config.tracking)
         except (ConfigError, runs.TrackingError) as err:
             print(f"ffrepro: {err}", file=sys.stderr)
             sys.exit(2 if isinstance(err, ConfigError) else 1)

@@ -54,7 +54,9 @@ def test_a_search_that_cannot_start_stops_in_one_line_before_its_parent_run(
     with pytest.raises(SystemExit) as stopped:
         CalibrationCallback().on_multirun_start(cfg)
     assert stopped.value.code == 2
-    assert capsys.readouterr().err == "ffrepro: calibration.trials=0: must be an integer >= 1\n"
+    assert capsys.readouterr().err == (
+        "ffrepro: calibration.trials=0: must be an integer in [1, 10000]\n"
+    )
 
 
 def _sigint_default():

@@ -56,7 +56,7 @@ def test_a_bad_entry_is_refused_naming_its_key(entry, says):
 
 
 def section(**changes):
-    base = {"trials": 3, "batch_trials": 1, "startup_trials": 1, "fit_maps": [1],
+    base = {"study_name": "s", "trials": 3, "batch_trials": 1, "startup_trials": 1, "fit_maps": [1],
             "heldout_maps": [2, "lake100"],
             "space": {"x": {"key": "a.b", "choices": [1, 2], "default": 1}}}
     return OmegaConf.create(base | changes)
@@ -69,8 +69,17 @@ def section(**changes):
     ({"heldout_maps": [2, 2]}, "given twice"),
     ({"heldout_maps": ["abc"]}, "'abc' is neither"),
     ({"heldout_maps": [1]}, r"\['1'\] also fitted"),
-    ({"heldout_tests": 0}, "calibration.heldout_tests=0: must be an integer >= 1, or null"),
+    ({"heldout_tests": 0}, r"calibration.heldout_tests=0: must be an integer in \[1, 10000\], or"),
     ({"heldout_tests": "many"}, "calibration.heldout_tests='many'"),
+    # issue 24: counts with an upper bound; a study name that would lead out of the store
+    ({"trials": 10**12}, "calibration.trials=1000000000000: must be an integer in .1, 10000.$"),
+    ({"heldout_tests": 10**12}, "calibration.heldout_tests=1000000000000: must be an integer "
+     "in .1, 10000."),
+    ({"study_name": "../../x"}, "calibration.study_name='../../x': must be a name"),
+    ({"study_name": "/tmp/x"}, "calibration.study_name='/tmp/x': must be a name"),
+    ({"study_name": "a/b"}, "calibration.study_name='a/b': must be a name"),
+    ({"study_name": ""}, "calibration.study_name='': must be a name"),
+    ({"study_name": "a\x01"}, r"calibration.study_name='a\\x01': must be a name"),
 ])
 def test_a_bad_section_is_refused_naming_its_key(changes, says):
     with pytest.raises(CalibrationError, match=says):

@@ -32,9 +32,12 @@ from pathlib import Path
 from omegaconf import DictConfig, OmegaConf
 
 from ffrepro.calibration import objective, space
+from ffrepro.config import MOST, unsafe_name
 
 OUTCOME = "calibration.json"  # in the sweep's folder: the search's trials and held-out check
 LAKE100 = "lake100"  # a held-out map that is the shipped lake, not a generated one
+
+MOST_TRIALS = 10_000  # trials, a batch of them, TPE's random ones: far above any search's
 
 
 class CalibrationError(ValueError):
@@ -43,10 +46,14 @@ class CalibrationError(ValueError):
 
 def check(cal: DictConfig) -> list[space.Reading]:
     """The readings, after the section's own checks (one line naming the key)."""
+    name = cal.get("study_name")
+    if not isinstance(name, str) or unsafe_name(name) or "/" in name:  # (<store>/calibration/)
+        raise CalibrationError(f"calibration.study_name={name!r}: must be a name, without '/', "
+                               "'..' or control characters (its database is in the store)")
     for key in ("trials", "batch_trials", "startup_trials"):
-        value = cal.get(key)
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            raise CalibrationError(f"calibration.{key}={value!r}: must be an integer >= 1")
+        if not _count(cal.get(key)):
+            raise CalibrationError(f"calibration.{key}={cal.get(key)!r}: must be an integer in "
+                                   f"[1, {MOST_TRIALS}]")
     for key in ("fit_maps", "heldout_maps"):
         maps = list(cal.get(key) or ())
         if not maps:
@@ -58,9 +65,9 @@ def check(cal: DictConfig) -> list[space.Reading]:
                 raise CalibrationError(f"calibration.{key}: {m!r} is neither a generator seed "
                                        f"(an integer) nor {LAKE100}")  # fmt: skip
     tests = cal.get("heldout_tests")
-    if tests is not None and (isinstance(tests, bool) or not isinstance(tests, int) or tests < 1):
-        raise CalibrationError(f"calibration.heldout_tests={tests!r}: must be an integer >= 1, "
-                               "or null (the trials' tests)")  # fmt: skip
+    if tests is not None and not _count(tests, MOST["tests"]):
+        raise CalibrationError(f"calibration.heldout_tests={tests!r}: must be an integer in "
+                               f"[1, {MOST['tests']}], or null (the trials' tests)")  # fmt: skip
     shared = {str(m) for m in cal.fit_maps} & {str(m) for m in cal.heldout_maps}
     if shared:
         raise CalibrationError(f"calibration.heldout_maps: {sorted(shared)} also fitted "
@@ -69,6 +76,10 @@ def check(cal: DictConfig) -> list[space.Reading]:
         return space.readings(cal.space)
     except space.SpaceError as err:
         raise CalibrationError(str(err)) from None
+
+
+def _count(value, most: int = MOST_TRIALS) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and 1 <= value <= most
 
 
 def check_defaults(config: DictConfig, readings: list[space.Reading]) -> None:

@@ -107,8 +107,9 @@ def setup(tracking: DictConfig) -> str:
     this host left RUNNING are marked KILLED here.
     """
     name = tracking.experiment
-    if not isinstance(name, str) or not name.strip():
-        raise TrackingError(f"tracking.experiment={name!r}: must be a name (not empty)")
+    if not isinstance(name, str) or not name.strip() or not name.isprintable():
+        raise TrackingError(f"tracking.experiment={name!r}: must be a name (not empty, without "
+                            "control characters)")  # fmt: skip
     uri = tracking_uri(tracking.root)
     check_reachable(uri)
     db = Path(uri.removeprefix("sqlite:///")) if uri.startswith("sqlite:///") else None
