@@ -98,6 +98,21 @@ def test_unknown_agent_names_the_group_and_its_options(tmp_path):
         assert name in out.stderr
 
 
+@pytest.mark.parametrize("override, says", [
+    ("tests=[", "invalid override 'tests=[': no viable alternative at input '['"),
+    ("report.name=a\nb", "invalid override 'report.name=a\\nb': "),
+    ("env=nope", "In 'config': Could not find 'env/nope' (Available options in 'env': generated"),
+    ("hydra.run.dir=/dev/null/x", "/dev/null/x: Not a directory"),
+])  # fmt: skip
+def test_hydras_own_errors_end_in_one_line(tmp_path, override, says):
+    """A syntax error, a group option that does not exist, a run folder that cannot be made
+    (the probe's: Hydra's lines of help and HYDRA_FULL_ERROR, or a traceback)."""
+    out = run_cli(override, cwd=tmp_path)
+    assert out.returncode != 0 and "Traceback" not in out.stderr
+    lines = out.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"ffrepro: {says}"), out.stderr
+
+
 def test_a_variant_with_fear_field_but_no_shield_is_rejected(tmp_path):
     out = run_cli("agent=q", "agent.variants.q.fear_field=true", f"hydra.run.dir={tmp_path}/r",
                   cwd=tmp_path)

@@ -102,12 +102,13 @@ def test_a_job_folder_outside_its_sweep_folder_is_refused(tmp_path, subdir):
     assert config.unsafe_name("${hydra.job.num}") is None
 
 
-@pytest.mark.parametrize("report_name, subdir, message", [
-    ("..", "${hydra.job.num}", "report.name='..': must be a name inside the folder"),
-    (None, "../x", "hydra.sweep.subdir='../x': must be a name inside the folder"),
+@pytest.mark.parametrize("report_name, subdir, sweep_dir, message", [
+    ("..", "${hydra.job.num}", None, "report.name='..': must be a name inside the folder"),
+    (None, "../x", None, "hydra.sweep.subdir='../x': must be a name inside the folder"),
+    (None, "0", "/dev/null/x", "hydra.sweep.dir=/dev/null/x: cannot write there (Not a dir"),
 ])  # fmt: skip
 def test_a_sweep_whose_folders_lead_outside_stops_before_the_fork_server_and_mlflow(
-    tmp_path, monkeypatch, capsys, report_name, subdir, message
+    tmp_path, monkeypatch, capsys, report_name, subdir, sweep_dir, message
 ):
     """The folders are checked first: a refusal took 45 s under load, after the fork server's
     imports and MLflow's tables."""
@@ -123,7 +124,7 @@ def test_a_sweep_whose_folders_lead_outside_stops_before_the_fork_server_and_mlf
     cfg = OmegaConf.create({
         "paths": {"store": str(tmp_path / "store")}, "tracking": {"root": str(tmp_path / "ml")},
         "report": {"dir": str(tmp_path / "reports"), "name": report_name},
-        "hydra": {"sweep": {"dir": str(tmp_path / "multirun"), "subdir": subdir}},
+        "hydra": {"sweep": {"dir": sweep_dir or str(tmp_path / "multirun"), "subdir": subdir}},
     })  # fmt: skip
     with pytest.raises(SystemExit) as stopped:
         sweep.SweepCallback().on_multirun_start(cfg)
@@ -421,6 +422,10 @@ def test_a_map_path_that_is_no_map_file_says_what_it_is(tmp_path, kind, message)
     ("study.maps=[1,1]", "study.maps: 1 is given twice"),
     ("study.seeds=[0,0]", "study.seeds: 0 is given twice"),
     ("study.seeds=[-1]", "study.seeds: -1 is not a master seed, an integer >= 0"),
+    # the probe's
+    ("study.factors=abc", "study.factors='abc': must be a mapping of factor names"),
+    ("study.factors.n_e=abc", "study.factors.n_e='abc': must be a mapping (key or override"),
+    ("study.curricula=[maybe]", "study.curricula: 'maybe' is not a curriculum (on, off)"),
 ])  # fmt: skip
 def test_a_study_grid_that_would_fail_its_jobs_is_refused_before_the_parent_run(
     make_cfg, override, message
@@ -486,3 +491,59 @@ def test_a_truncated_mlflow_db_is_named_in_one_line_and_an_empty_one_warned_abou
     assert f"warning: the MLflow database {tmp_path / 'c' / 'mlflow.db'} is empty" in (
         capsys.readouterr().err
     )
+
+
+# --- the probe's (tests/probe/hostile.py): tracebacks of values of the wrong kind ---
+
+
+def test_a_variant_that_is_no_mapping_of_switches_is_refused_in_one_line(make_cfg):
+    with pytest.raises(ConfigError, match=r"^agent.variants.x=1: must be a mapping of the "
+                       r"switches shield, fear_field, adaptive_exploration$"):
+        validate(make_cfg("+agent.variants.x=1"))
+
+
+@pytest.mark.parametrize("override, message", [
+    ("calibration.sampler_seed=abc", "calibration.sampler_seed='abc': must be an integer >= 0"),
+    ("calibration.space.n_steps.key=fear_field.nsteps",
+     "calibration.space.n_steps.key=fear_field.nsteps: no such config key (a typo?)"),
+    ("agent=shielded", "agent.variants: a calibration trial runs all four of Table 2 (agent=all);"
+     " missing adaptive, fear_field, q"),
+])  # fmt: skip
+def test_a_calibration_that_would_fail_its_jobs_is_refused_before_them(make_cfg, override,
+                                                                        message):
+    from ffrepro.calibration.search import CalibrationError, Search
+
+    cfg = make_cfg("experiment=calibration_smoke", override)
+    with pytest.raises(CalibrationError) as err:
+        Search(cfg, None, [])
+    assert str(err.value) == message
+
+
+def test_stage_report_without_a_sweep_names_report_sweep(tmp_path, monkeypatch):
+    from ffrepro import sweep
+
+    monkeypatch.setattr(sweep.runs, "latest_sweep", lambda experiment: None)
+    cfg = OmegaConf.create({"report": {"sweep": "latest"}, "tracking": {"experiment": "x"}})
+    with pytest.raises(FileNotFoundError, match="^report.sweep=latest: no finished sweep"):
+        sweep.find_sweep(cfg)
+
+
+def test_a_study_level_no_job_can_run_stops_the_study_before_its_jobs(make_cfg, tmp_path):
+    from ffrepro.robustness import grid
+
+    study = ["experiment=robustness_smoke", f"paths.store={tmp_path}"]
+    cfg = make_cfg(*study, "study.factors.n_e.levels=[20,-3]")
+    composed = []
+
+    def compose(job):
+        composed.append(job)
+        return make_cfg(*study, *job)
+
+    with pytest.raises(grid.StudyError) as err:
+        grid.check_jobs(grid.jobs(cfg), compose)
+    assert str(err.value).startswith("curriculum.n_e=-3: must be an integer in [1, ")
+    assert "(the study's job env.generator.seed=1 seed=0 curriculum=on study.factor=n_e" in str(
+        err.value
+    )
+    assert len(composed) == 5  # one a level and curriculum: 2 + 2 + 1, the map 2 skipped
+    grid.check_jobs(grid.jobs(make_cfg(*study)), compose)  # the defaults pass

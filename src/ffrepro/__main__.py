@@ -79,10 +79,46 @@ def _job(cfg: DictConfig) -> None:
             _stop(cfg, 1, str(err))
 
 
+def _one_line(err: Exception) -> str:
+    """Hydra's message of several lines (a syntax error with a link to its grammar, a group's
+    options, its search path) as one; a syntax error names its override."""
+    from hydra._internal.utils import get_args_parser
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.errors import HydraException, OverrideParseException
+
+    text = str(err).split("Config search path")[0]
+    head, *rest = [line.strip() for line in text.splitlines()
+                   if line.strip() and not line.startswith("See https://hydra.cc")]  # fmt: skip
+    if isinstance(err, OverrideParseException):
+        for override in get_args_parser().parse_known_args()[0].overrides:
+            try:
+                OverridesParser.create().parse_override(override)
+            except HydraException:
+                return f"invalid override {override!r}: {head}"
+    return head + (f" ({' '.join(rest)})" if rest else "")
+
+
 def main() -> None:
-    """The CLI; SIGINT or SIGTERM outside a job (a sweep's start or end) ends its runs too."""
-    with interrupts.stop_on_signals():
-        _job()
+    """The CLI; SIGINT or SIGTERM outside a job (a sweep's start or end) ends its runs too.
+    Hydra's own errors (a syntax error, a missing option, a sweeper's refusal, a folder it
+    cannot make) end in one line, as ffrepro's do."""
+    from hydra.errors import HydraException
+
+    full = os.environ.setdefault("HYDRA_FULL_ERROR", "0") == "1"  # (Hydra raises them here)
+    os.environ["HYDRA_FULL_ERROR"] = "1"
+    try:
+        with interrupts.stop_on_signals():
+            _job()
+    except HydraException as err:
+        if full:
+            raise
+        print(f"ffrepro: {_one_line(err)}", file=sys.stderr)
+        sys.exit(1)
+    except OSError as err:
+        if full or err.filename is None:
+            raise
+        print(f"ffrepro: {err.filename}: {err.strerror or err}", file=sys.stderr)
+        sys.exit(1)
 
 
 if __name__ == "__main__":

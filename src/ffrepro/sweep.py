@@ -15,7 +15,7 @@ from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
 from ffrepro import workers
-from ffrepro.config import ConfigError, check_paths, inside
+from ffrepro.config import ConfigError, check_paths, inside, writable_folder
 from ffrepro.store import CannotWrite, write_text
 from ffrepro.tracking import provenance, records, runs
 
@@ -71,7 +71,9 @@ def find_sweep(config: DictConfig) -> tuple[Path, str | None]:
     if wanted == "latest":
         found = runs.latest_sweep(config.tracking.experiment)
         if found is None:
-            raise FileNotFoundError("no finished sweep in MLflow yet: run a multirun (-m) first")
+            raise FileNotFoundError(
+                "report.sweep=latest: no finished sweep in MLflow yet: run a multirun (-m) first"
+            )
         return Path(found[0]), found[1]
     sweep_dir = runs.sweep_of_run(wanted)
     if sweep_dir is None:
@@ -117,6 +119,7 @@ class SweepCallback(Callback):
         _hydra_config(config)
         try:  # Hydra turns a callback's exception into a warning and launches the jobs anyway
             check_paths(config, report=True)  # (first: before the seconds of what follows)
+            writable_folder(config.hydra.sweep.dir, f"hydra.sweep.dir={config.hydra.sweep.dir}")
             subdir = OmegaConf.to_container(config.hydra.sweep, resolve=False)["subdir"]
             inside(config.hydra.sweep.dir, str(subdir), "hydra.sweep.subdir")
             workers.start_early(config)  # (it imports while this process opens the parent run)

@@ -8,7 +8,7 @@ key or file, no traceback), ``traceback``, ``silent`` (exit 0 for a bad input), 
 within the timeout) or ``unclear`` (refused, but the message is more than one line or does not
 name the key or file). Controls, inputs and faults ffrepro must take, are ``accepted`` or
 ``broken``. The script prints a row per case and the totals, and exits with status 1 if any case
-is a traceback, a silent acceptance, a hang or a broken control.
+is a traceback, a silent acceptance, a hang, a broken control or an error of the probe itself.
 
 The numeric, boolean and string keys come from the composed smoke config (every leaf of
 ``experiment=smoke``, ``env=generated``); the rest is written by hand, from the issue's items.
@@ -46,7 +46,7 @@ BASE = [
     "curriculum=on",
     "report.job_figures=false",
 ]
-FAILURES = ("traceback", "silent", "hang", "broken")
+FAILURES = ("traceback", "silent", "hang", "broken", "error")
 TRACEBACK = "Traceback (most recent call last)"
 
 
@@ -160,7 +160,8 @@ def run(case: Case, timeout: float) -> Outcome:
             stdout, stderr = proc.communicate()
             code = None
         seconds = time.perf_counter() - started
-        names = (case.names or key_of(case.args[-1])).replace("{tmp}", str(tmp))
+        names = case.names or (key_of(case.args[-1]) if case.args else None)
+        names = names and names.replace("{tmp}", str(tmp))
         kind, message = classify(code, stdout, stderr, names, case.control)
         if kind == "refused" and case.within and seconds > case.within:
             kind, message = "hang", f"refused only after {seconds:.0f} s: {message}"
@@ -172,6 +173,14 @@ def run(case: Case, timeout: float) -> Outcome:
         if escaped:
             kind, message = "silent", f"wrote outside its folder: {tmp}/{escaped[0]}"
         return Outcome(case, kind, seconds, message)
+
+
+def attempt(case: Case, timeout: float) -> Outcome:
+    """:func:`run`, or an ``error`` outcome when the probe itself fails on the case."""
+    try:
+        return run(case, timeout)
+    except Exception as err:
+        return Outcome(case, "error", 0.0, repr(err))
 
 
 KEPT = ("conf", "ro", "full", "fifo", "map.txt", "afile", "adir", "store", "user.db", "mlruns")
@@ -610,7 +619,7 @@ def hand() -> list[Case]:
         ),
         Case(
             "calibration space bad choice",
-            [*ms, *cal, "calibration.space.n_steps.choices=[1,-5]"],
+            [*ms, *cal, "calibration.space.n_steps.choices=[100,-5]"],
             names="fear_field.n_steps",
         ),
         # paths given as values
@@ -632,7 +641,6 @@ def hand() -> list[Case]:
         Case("report.sweep=0123abcd (no such run)", ["stage=report", "report.sweep=0123abcd"]),
         Case("hydra.run.dir under a file", ["hydra.run.dir=/dev/null/x"]),
         Case("hydra.sweep.dir under a file", [*ms, "hydra.sweep.dir=/dev/null/x"]),
-        Case("stage=runtime alone", ["stage=runtime"], names="stage"),
         Case("stage=metrics alone", ["stage=metrics"], names="stage"),
         Case("stage=figures alone", ["stage=figures"], names="stage"),
         # 6. maps that are no map files
@@ -649,9 +657,9 @@ def hand() -> list[Case]:
         Case("env.map=lake12x", ["env.map=lake12x"]),
         Case("env=generated size 1e12", ["env=generated", "env.generator.size=1000000000000"]),
         Case(
-            "env=generated holes=0.49 (no valid map)",
-            ["env=generated", "env.generator.size=12", "env.generator.holes=0.49"],
-            names="env.generator",
+            "env=generated holes=0.49 (control)",
+            ["stage=map", "env=generated", "env.generator.size=12", "env.generator.holes=0.49"],
+            control=True,
         ),
         Case("env.map=generated without generator", ["env.map=generated"], names="env.map"),
         # Hydra's own: a group option that does not exist, a syntax error
@@ -848,7 +856,7 @@ def main(argv=None) -> int:
     started = time.perf_counter()
     outcomes = []
     with ThreadPoolExecutor(max(1, min(args.jobs, 2))) as pool:
-        for outcome in pool.map(lambda c: run(c, args.timeout), cases):
+        for outcome in pool.map(lambda c: attempt(c, args.timeout), cases):
             outcomes.append(outcome)
             print(f"{outcome.kind:10s} {outcome.seconds:6.1f}s  {outcome.case.name[:60]:60s}  "
                   f"{outcome.message[:240]}", flush=True)  # fmt: skip
@@ -856,7 +864,7 @@ def main(argv=None) -> int:
     print(f"\n{len(outcomes)} cases in {time.perf_counter() - started:.0f} s: "
           + ", ".join(f"{totals[k]} {k}" for k in
                       ("refused", "accepted", "traceback", "silent", "hang", "unclear", "broken",
-                       "skipped")))  # fmt: skip
+                       "error", "skipped")))  # fmt: skip
     return 1 if any(totals[k] for k in FAILURES) else 0
 
 

@@ -49,6 +49,9 @@ def variants_from_config(variants: Mapping) -> list[Variant]:
         )
     out = []
     for name, switches in variants.items():
+        if not isinstance(switches, Mapping):
+            raise ValueError(f"agent.variants.{name}={switches!r}: must be a mapping of the "
+                             f"switches {', '.join(SWITCHES)}")  # fmt: skip
         keys = set(switches)
         if keys != set(SWITCHES):
             raise ValueError(

@@ -32,11 +32,12 @@ from pathlib import Path
 from omegaconf import DictConfig, OmegaConf
 
 from ffrepro.calibration import objective, space
-from ffrepro.config import MOST, unsafe_name
+from ffrepro.config import MOST, declared_keys, unsafe_name
 
 OUTCOME = "calibration.json"  # in the sweep's folder: the search's trials and held-out check
 LAKE100 = "lake100"  # a held-out map that is the shipped lake, not a generated one
 
+_ABSENT = object()
 MOST_TRIALS = 10_000  # trials, a batch of them, TPE's random ones: far above any search's
 
 
@@ -50,6 +51,9 @@ def check(cal: DictConfig) -> list[space.Reading]:
     if not isinstance(name, str) or unsafe_name(name) or "/" in name:  # (<store>/calibration/)
         raise CalibrationError(f"calibration.study_name={name!r}: must be a name, without '/', "
                                "'..' or control characters (its database is in the store)")
+    seed = cal.get("sampler_seed")
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise CalibrationError(f"calibration.sampler_seed={seed!r}: must be an integer >= 0")
     for key in ("trials", "batch_trials", "startup_trials"):
         if not _count(cal.get(key)):
             raise CalibrationError(f"calibration.{key}={cal.get(key)!r}: must be an integer in "
@@ -89,7 +93,10 @@ def check_defaults(config: DictConfig, readings: list[space.Reading]) -> None:
         if r.kind == "options" or not r.override.endswith("={value}"):
             continue
         key = r.override.removesuffix("={value}")
-        value = OmegaConf.select(config, key, default=None)
+        value = OmegaConf.select(config, key, default=_ABSENT)
+        if value is _ABSENT and key not in declared_keys():
+            raise CalibrationError(f"calibration.space.{r.name}.key={key}: no such config key "
+                                   "(a typo?)")  # fmt: skip
         if value is not None and space.text(value) != space.text(r.default):
             raise CalibrationError(
                 f"calibration.space.{r.name}.default={space.text(r.default)}: the config has "
@@ -170,6 +177,10 @@ class Search:
         self.cal = config.calibration
         self.readings = check(self.cal)
         check_defaults(config, self.readings)
+        missing = sorted(set(objective.TABLE2) - set(config.agent.variants))
+        if missing:
+            raise CalibrationError("agent.variants: a calibration trial runs all four of Table 2 "
+                                   f"(agent=all); missing {', '.join(missing)}")  # fmt: skip
         self.sweep_dir = Path(str(config.hydra.sweep.dir))
         self.next_job = 0
         self.started = time.time()

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -56,8 +57,14 @@ def factors(study: DictConfig) -> list[Factor]:
     """The factors of ``study.factors``; none when it is null or removed (``study.factors=null``
     or ``~study.factors``: the replication alone; ``study.factors={}`` would merge into them)."""
     out = []
-    for name, spec in (study.get("factors") or {}).items():
+    given = study.get("factors") or {}
+    if not isinstance(given, Mapping):
+        raise StudyError(f"study.factors={given!r}: must be a mapping of factor names to their "
+                         "key and levels, or null")  # fmt: skip
+    for name, spec in given.items():
         key = f"study.factors.{name}"
+        if not isinstance(spec, Mapping):
+            raise StudyError(f"{key}={spec!r}: must be a mapping (key or override, levels)")
         levels = spec.get("levels")
         if not levels or len(levels) < 2:
             raise StudyError(f"{key}.levels: give at least two levels, the default first")
@@ -113,6 +120,23 @@ def fixed_overrides(overrides, grid_is: str = GRID_IS) -> list[str]:
     return fixed
 
 
+def check_jobs(planned: list[list[str]], compose) -> None:
+    """Validate one job's config (``compose(overrides)``) of each level in each curriculum, the
+    others differing only in map and seed: a level no job can run stops the study before any
+    job computes (a bad level stopped only its own jobs, after the others had run)."""
+    from ffrepro.config import ConfigError, validate
+
+    seen = set()
+    for job in planned:
+        kind = tuple(o for o in job if not o.startswith(("env.generator.seed=", "seed=")))
+        if kind not in seen:
+            seen.add(kind)
+            try:
+                validate(compose(job))
+            except ConfigError as err:
+                raise StudyError(f"{err} (the study's job {' '.join(job)})") from None
+
+
 def jobs(config: DictConfig) -> list[list[str]]:
     """Every job's overrides: the replication first (its pretrainings are then in the store
     when the factors' jobs that share them start), then the factors in their order."""
@@ -125,6 +149,9 @@ def jobs(config: DictConfig) -> list[list[str]]:
         twice = next((v for i, v in enumerate(values) if v in values[:i]), None)
         if twice is not None:
             raise StudyError(f"study.{key}: {twice} is given twice")
+    wrong = next((c for c in study.curricula if label(c) not in ("on", "off")), None)
+    if wrong is not None:
+        raise StudyError(f"study.curricula: {wrong!r} is not a curriculum (on, off)")
     for key, what in (("maps", "map seed (env.generator.seed)"), ("seeds", "master seed")):
         for value in study[key]:
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
