@@ -542,8 +542,26 @@ def test_a_study_level_no_job_can_run_stops_the_study_before_its_jobs(make_cfg, 
     with pytest.raises(grid.StudyError) as err:
         grid.check_jobs(grid.jobs(cfg), compose)
     assert str(err.value).startswith("curriculum.n_e=-3: must be an integer in [1, ")
-    assert "(the study's job env.generator.seed=1 seed=0 curriculum=on study.factor=n_e" in str(
+    assert "(the job env.generator.seed=1 seed=0 curriculum=on study.factor=n_e" in str(
         err.value
     )
     assert len(composed) == 5  # one a level and curriculum: 2 + 2 + 1, the map 2 skipped
     grid.check_jobs(grid.jobs(make_cfg(*study)), compose)  # the defaults pass
+
+
+def test_a_calibration_choice_no_job_can_run_stops_the_search_before_its_jobs(make_cfg, tmp_path):
+    from ffrepro.calibration.search import candidate_jobs, check
+    from ffrepro.robustness import grid
+
+    def jobs(*overrides):
+        section = make_cfg(*cal, *overrides).calibration
+        return candidate_jobs(check(section), section.fit_maps, [])
+
+    cal = ["experiment=calibration_smoke", f"paths.store={tmp_path}"]
+    with pytest.raises(grid.StudyError, match=r"^fear_field.n_steps=-5: must be an integer in "
+                       r"\[1, .* \(the job env.generator.seed=1 fear_field.n_steps=-5 "):
+        grid.check_jobs(jobs("calibration.space.n_steps.choices=[100,-5]"),
+                        lambda job: make_cfg(*cal, *job))  # fmt: skip
+    jobs = jobs()  # each reading's choices, both curricula, the first map
+    assert len(jobs) == 2 * 2 * 2 and all("env.generator.seed=1" in job for job in jobs)
+    grid.check_jobs(jobs, lambda job: make_cfg(*cal, *job))

@@ -126,6 +126,16 @@ def jobs_of(readings: list[space.Reading], params: dict, maps, labels: list[str]
              *labels] for m in maps for c in objective.CURRICULA]  # fmt: skip
 
 
+def candidate_jobs(readings: list[space.Reading], maps, fixed: list[str]) -> list[list[str]]:
+    """A job at each reading's every choice (a range's ends), the others at their defaults, on
+    the first of ``maps``: what :func:`ffrepro.robustness.grid.check_jobs` validates."""
+    defaults, out = space.defaults(readings), []
+    for r in readings:
+        for value in r.values if r.kind in ("choices", "options") else r.values[:2]:
+            out += jobs_of(readings, defaults | {r.name: value}, maps[:1], [], fixed)
+    return out
+
+
 def scored(summaries: list[dict]) -> dict:
     """What a set of jobs scores: per-cell counts and log ratios, the distance, §8.2's shares."""
     counts = objective.cells(summaries)

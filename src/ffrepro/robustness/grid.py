@@ -134,7 +134,7 @@ def check_jobs(planned: list[list[str]], compose) -> None:
             try:
                 validate(compose(job))
             except ConfigError as err:
-                raise StudyError(f"{err} (the study's job {' '.join(job)})") from None
+                raise StudyError(f"{err} (the job {' '.join(job)})") from None
 
 
 def jobs(config: DictConfig) -> list[list[str]]:

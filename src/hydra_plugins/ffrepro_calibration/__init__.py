@@ -21,12 +21,16 @@ class CalibrationSweeper(BasicSweeper):
     refused."""
 
     def sweep(self, arguments):
-        from ffrepro.calibration.search import CalibrationError, Search
-        from ffrepro.robustness.grid import StudyError, fixed_overrides
+        from ffrepro.calibration.search import CalibrationError, Search, candidate_jobs
+        from ffrepro.robustness.grid import StudyError, check_jobs, fixed_overrides
 
         parser = OverridesParser.create(config_loader=self.hydra_context.config_loader)
         try:
             fixed = fixed_overrides(parser.parse_overrides(arguments), SEARCH_IS)
-            return Search(self.config, self.launcher, fixed).run()
+            search = Search(self.config, self.launcher, fixed)
+            load = self.hydra_context.config_loader.load_sweep_config
+            jobs = candidate_jobs(search.readings, list(search.cal.fit_maps), fixed)
+            check_jobs(jobs, lambda job: load(self.config, list(job)))
+            return search.run()
         except (CalibrationError, StudyError) as err:
             raise HydraException(str(err)) from None
