@@ -529,15 +529,19 @@ def test_stage_report_without_a_sweep_names_report_sweep(tmp_path, monkeypatch):
 
 
 def test_a_study_level_no_job_can_run_stops_the_study_before_its_jobs(make_cfg, tmp_path):
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+
     from ffrepro.robustness import grid
 
     study = ["experiment=robustness_smoke", f"paths.store={tmp_path}"]
     cfg = make_cfg(*study, "study.factors.n_e.levels=[20,-3]")
     composed = []
 
-    def compose(job):
+    def compose(job):  # as a sweeper's config loader: with Hydra's own section
         composed.append(job)
-        return make_cfg(*study, *job)
+        with initialize_config_dir(config_dir=config.CONF_DIR, version_base="1.3"):
+            return hydra_compose("config", [*study, *job], return_hydra_config=True)
 
     with pytest.raises(grid.StudyError) as err:
         grid.check_jobs(grid.jobs(cfg), compose)

@@ -138,7 +138,6 @@ def run(case: Case, timeout: float) -> Outcome:
     tmp = Path(tempfile.mkdtemp(prefix="ffrepro-probe-"))
     work = tmp / "work"
     work.mkdir()
-    started = time.perf_counter()
     with contextlib.ExitStack() as stack:
         stack.callback(shutil.rmtree, tmp, ignore_errors=True)
         try:
@@ -170,6 +169,7 @@ def run(case: Case, timeout: float) -> Outcome:
             if wrong:
                 kind, message = "broken", wrong
         escaped = [p.name for p in tmp.iterdir() if p.name not in ("work", *KEPT)]
+        escaped += [f"outside/{p.name}" for p in (tmp / "outside").glob("*")]
         if escaped:
             kind, message = "silent", f"wrote outside its folder: {tmp}/{escaped[0]}"
         return Outcome(case, kind, seconds, message)
@@ -183,7 +183,19 @@ def attempt(case: Case, timeout: float) -> Outcome:
         return Outcome(case, "error", 0.0, repr(err))
 
 
-KEPT = ("conf", "ro", "full", "fifo", "map.txt", "afile", "adir", "store", "user.db", "mlruns")
+KEPT = (
+    "outside",
+    "conf",
+    "ro",
+    "full",
+    "fifo",
+    "map.txt",
+    "afile",
+    "adir",
+    "store",
+    "user.db",
+    "mlruns",
+)
 
 
 class Skip(Exception):
@@ -339,6 +351,14 @@ def damaged_entry(tmp, stack):
         raise Skip(f"the first run failed: {our_lines(first.stderr)[-1:]}")
     data = entries[-1].read_bytes()
     entries[-1].write_bytes(data[: len(data) // 2])
+    return [], {}
+
+
+def link_out(tmp, stack):
+    """``reports/out``, a link to the case's ``outside/``."""
+    (tmp / "outside").mkdir()
+    (tmp / "work/reports").mkdir()
+    (tmp / "work/reports/out").symlink_to(tmp / "outside")
     return [], {}
 
 
@@ -639,7 +659,7 @@ def hand() -> list[Case]:
         Case("report.sweep=a file", ["stage=report", "report.sweep={tmp}/afile"], setup=a_file),
         Case("report.sweep=latest, none yet", ["stage=report"], names="report.sweep"),
         Case("report.sweep=0123abcd (no such run)", ["stage=report", "report.sweep=0123abcd"]),
-        Case("hydra.run.dir under a file", ["hydra.run.dir=/dev/null/x"]),
+        Case("hydra.run.dir under a file", ["hydra.run.dir=/dev/null/x"], names="/dev/null/x"),
         Case("hydra.sweep.dir under a file", [*ms, "hydra.sweep.dir=/dev/null/x"]),
         Case("stage=metrics alone", ["stage=metrics"], names="stage"),
         Case("stage=figures alone", ["stage=figures"], names="stage"),
@@ -818,11 +838,13 @@ def hand() -> list[Case]:
         Case(
             "F report.name through a link out",
             ["stage=report", "report.name=out/x"],
-            setup=lambda tmp, stack: (
-                (tmp / "work/reports").mkdir(),
-                (tmp / "work/reports/out").symlink_to("/"),
-                ([], {}),
-            )[-1],
+            setup=link_out,
+            names="report.name",
+        ),
+        Case(
+            "F report.name through a link out (multirun)",
+            ["-m", "report.name=out/x"],
+            setup=link_out,
             names="report.name",
         ),
     ]

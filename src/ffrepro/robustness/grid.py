@@ -131,8 +131,9 @@ def check_jobs(planned: list[list[str]], compose) -> None:
         kind = tuple(o for o in job if not o.startswith(("env.generator.seed=", "seed=")))
         if kind not in seen:
             seen.add(kind)
+            config = compose(job)  # (a sweep's job config has Hydra's own section: not ours)
             try:
-                validate(compose(job))
+                validate(OmegaConf.masked_copy(config, [k for k in config if k != "hydra"]))
             except ConfigError as err:
                 raise StudyError(f"{err} (the job {' '.join(job)})") from None
 
