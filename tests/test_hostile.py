@@ -569,3 +569,36 @@ def test_a_calibration_choice_no_job_can_run_stops_the_search_before_its_jobs(ma
     jobs = jobs()  # each reading's choices, both curricula, the first map
     assert len(jobs) == 2 * 2 * 2 and all("env.generator.seed=1" in job for job in jobs)
     grid.check_jobs(jobs, lambda job: make_cfg(*cal, *job))
+
+
+def test_a_full_disk_is_named_before_any_compute(tmp_path):
+    """A full disk takes an empty file: the check writes a byte (the probe: Hydra's own
+    multirun.yaml then failed with a traceback that named no file)."""
+    with small_filesystem(tmp_path / "full", "size=64k") as disk:
+        with contextlib.suppress(OSError), open(disk / "filler", "wb") as out:
+            while True:
+                out.write(b"\0" * 4096)
+                out.flush()
+        with pytest.raises(ConfigError, match=r"^hydra.sweep.dir=x: cannot write there \(No "
+                           "space left on device"):
+            config.writable_folder(disk / "sweep", "hydra.sweep.dir=x")
+
+
+@pytest.mark.skipif(bool(runs.USER_URI), reason="MLFLOW_TRACKING_URI set by the user")
+def test_an_mlflow_db_that_is_a_folder_is_named_not_retried(tmp_path):
+    (tmp_path / "mlflow.db").mkdir()
+    started = time.perf_counter()
+    with pytest.raises(runs.TrackingError, match=f"^{tmp_path / 'mlflow.db'}: is a folder, not "
+                       "the MLflow database"):
+        runs.setup(OmegaConf.create({"root": str(tmp_path), "experiment": "x"}))
+    assert time.perf_counter() - started < 5  # (MLflow retried for minutes)
+
+
+@pytest.mark.parametrize("uri", ["foo://bar", "file:///dev/null/x"])
+def test_a_tracking_uri_mlflow_cannot_use_is_named_in_one_line(tmp_path, monkeypatch, uri):
+    monkeypatch.setattr(runs, "USER_URI", uri)
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)  # (restored after: MLflow exports it)
+    with pytest.raises(runs.TrackingError) as err:
+        runs.setup(OmegaConf.create({"root": str(tmp_path), "experiment": "x"}))
+    assert str(err.value).startswith(f"MLFLOW_TRACKING_URI={uri}: MLflow cannot use it (")
+    assert "\n" not in str(err.value)

@@ -291,8 +291,9 @@ def writable_folder(path, setting: str) -> None:
         raise ConfigError(f"{setting}: is a file, not a folder")
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryFile(dir=folder):
-            pass
+        with tempfile.TemporaryFile(dir=folder) as probe:  # (a full disk takes an empty file)
+            probe.write(b"\0")
+            probe.flush()
     except OSError as err:
         raise ConfigError(f"{setting}: cannot write there ({err.strerror or err})") from None
 

@@ -183,19 +183,8 @@ def attempt(case: Case, timeout: float) -> Outcome:
         return Outcome(case, "error", 0.0, repr(err))
 
 
-KEPT = (
-    "outside",
-    "conf",
-    "ro",
-    "full",
-    "fifo",
-    "map.txt",
-    "afile",
-    "adir",
-    "store",
-    "user.db",
-    "mlruns",
-)
+#: What the setups put beside ``work/`` (anything else there was written outside the case's folder).
+KEPT = ("outside", "conf", "ro", "full", "fifo", "map.txt", "afile", "adir")
 
 
 class Skip(Exception):
@@ -800,7 +789,7 @@ def hand() -> list[Case]:
             "F tracking URI sqlite under a file",
             [],
             env={"MLFLOW_TRACKING_URI": "sqlite:////dev/null/x.db"},
-            names="MLFLOW_TRACKING_URI",
+            names="/dev/null/x.db",
         ),
         Case(
             "F tracking URI file: under a file",
@@ -820,7 +809,7 @@ def hand() -> list[Case]:
         Case(
             "F 7 sqlite URI links entries (control)",
             [],
-            env={"MLFLOW_TRACKING_URI": "sqlite:///{tmp}/user.db"},
+            env={"MLFLOW_TRACKING_URI": "sqlite:///{tmp}/work/user.db"},
             control=True,
             check=linked,
             timeout=240,

@@ -113,6 +113,8 @@ def setup(tracking: DictConfig) -> str:
     uri = tracking_uri(tracking.root)
     check_reachable(uri)
     db = Path(uri.removeprefix("sqlite:///")) if uri.startswith("sqlite:///") else None
+    if db is not None and db.is_dir():  # (MLflow would retry opening it for minutes)
+        raise TrackingError(f"{db}: is a folder, not the MLflow database; move it aside")
     if db is not None and db.is_file() and db.stat().st_size == 0:
         print(f"ffrepro: warning: the MLflow database {db} is empty (0 bytes): a new history "
               "starts in it", file=sys.stderr)  # fmt: skip
@@ -129,9 +131,10 @@ def setup(tracking: DictConfig) -> str:
                 experiment_id = found.experiment_id
         reap_dead_runs(client, experiment_id)
     except Exception as err:  # (SQLAlchemy's 80 lines, which do not name the file)
-        if db is None:
-            raise
-        reason = str(getattr(err, "orig", None) or err).splitlines()[0]
+        reason = str(getattr(err, "orig", None) or err).strip().splitlines()[0]
+        if db is None:  # (a scheme MLflow has no store for, its retired file store, ...)
+            raise TrackingError(f"MLFLOW_TRACKING_URI={uri}: MLflow cannot use it ({reason})"
+                                ) from None  # fmt: skip
         raise TrackingError(
             f"{db}: the MLflow database cannot be used ({reason}); move it aside to start a new "
             "history"
