@@ -117,7 +117,7 @@ def test_a_sweep_whose_folders_lead_outside_stops_before_the_fork_server_and_mlf
     def reached(*args):
         raise AssertionError("the fork server or MLflow was reached")
 
-    monkeypatch.setattr(sweep, "_hydra_config", lambda config: None)
+    monkeypatch.setattr(sweep, "hydra_config", lambda config: None)
     monkeypatch.setattr(sweep.workers, "start_early", reached)
     monkeypatch.setattr(sweep.runs, "setup", reached)
     monkeypatch.setattr(runs, "USER_URI", None)
@@ -529,19 +529,15 @@ def test_stage_report_without_a_sweep_names_report_sweep(tmp_path, monkeypatch):
 
 
 def test_a_study_level_no_job_can_run_stops_the_study_before_its_jobs(make_cfg, tmp_path):
-    from hydra import compose as hydra_compose
-    from hydra import initialize_config_dir
-
     from ffrepro.robustness import grid
 
     study = ["experiment=robustness_smoke", f"paths.store={tmp_path}"]
     cfg = make_cfg(*study, "study.factors.n_e.levels=[20,-3]")
     composed = []
 
-    def compose(job):  # as a sweeper's config loader: with Hydra's own section
+    def compose(job):
         composed.append(job)
-        with initialize_config_dir(config_dir=config.CONF_DIR, version_base="1.3"):
-            return hydra_compose("config", [*study, *job], return_hydra_config=True)
+        return make_cfg(*study, *job)
 
     with pytest.raises(grid.StudyError) as err:
         grid.check_jobs(grid.jobs(cfg), compose)
@@ -602,3 +598,31 @@ def test_a_tracking_uri_mlflow_cannot_use_is_named_in_one_line(tmp_path, monkeyp
         runs.setup(OmegaConf.create({"root": str(tmp_path), "experiment": "x"}))
     assert str(err.value).startswith(f"MLFLOW_TRACKING_URI={uri}: MLflow cannot use it (")
     assert "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("experiment, override, message", [
+    ("robustness_smoke", "study.factors.n_e.levels=[20,-3]", "curriculum.n_e=-3: must be"),
+    ("calibration_smoke", "calibration.space.n_steps.choices=[100,-5]",
+     "fear_field.n_steps=-5: must be"),
+])  # fmt: skip
+def test_a_level_or_choice_no_job_can_run_stops_before_the_parent_run(
+    make_cfg, tmp_path, capsys, monkeypatch, experiment, override, message
+):
+    from ffrepro.calibration.callback import CalibrationCallback
+    from ffrepro.robustness import callback, grid
+    from ffrepro.sweep import SweepCallback
+
+    def opened(*args, **kwargs):
+        raise AssertionError("the sweep's start (its parent run) was reached")
+
+    given = [f"experiment={experiment}", f"paths.store={tmp_path}", override]
+    monkeypatch.setattr(SweepCallback, "on_multirun_start", opened)
+    monkeypatch.setattr(callback, "hydra_config", lambda config: None)
+    monkeypatch.setattr("ffrepro.calibration.callback.hydra_config", lambda config: None)
+    monkeypatch.setattr(grid, "composed", lambda job: make_cfg(*given, *job))
+    start = (CalibrationCallback if "calibration" in experiment else callback.StudyCallback)()
+    with pytest.raises(SystemExit) as stopped:
+        start.on_multirun_start(make_cfg(*given))
+    assert stopped.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"ffrepro: {message}") and err.count("\n") == 1

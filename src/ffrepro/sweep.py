@@ -20,7 +20,7 @@ from ffrepro.store import CannotWrite, write_text
 from ffrepro.tracking import provenance, records, runs
 
 
-def _hydra_config(config: DictConfig) -> None:
+def hydra_config(config: DictConfig) -> None:
     """Make ``${hydra:...}`` interpolations resolvable in the sweep-level callbacks."""
     if not HydraConfig.initialized():
         HydraConfig.instance().set_config(config)
@@ -116,7 +116,7 @@ class SweepCallback(Callback):
         except runs.TrackingError as err:
             print(f"ffrepro: {err}", file=sys.stderr)
             sys.exit(1)
-        _hydra_config(config)
+        hydra_config(config)
         try:  # Hydra turns a callback's exception into a warning and launches the jobs anyway
             check_paths(config, report=True)  # (first: before the seconds of what follows)
             writable_folder(config.hydra.sweep.dir, f"hydra.sweep.dir={config.hydra.sweep.dir}")
@@ -136,7 +136,7 @@ class SweepCallback(Callback):
         write_text(sweep_dir / runs.PARENT_FILE, run_id)
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
-        _hydra_config(config)
+        hydra_config(config)
         sweep_dir = Path(config.hydra.sweep.dir)
         run_id = runs.parent_run_id(sweep_dir)
         if run_id is None:

@@ -56,7 +56,8 @@ def test_a_bad_entry_is_refused_naming_its_key(entry, says):
 
 
 def section(**changes):
-    base = {"study_name": "s", "trials": 3, "batch_trials": 1, "startup_trials": 1, "fit_maps": [1],
+    base = {"study_name": "s", "sampler_seed": 0, "trials": 3, "batch_trials": 1,
+            "startup_trials": 1, "fit_maps": [1],
             "heldout_maps": [2, "lake100"],
             "space": {"x": {"key": "a.b", "choices": [1, 2], "default": 1}}}
     return OmegaConf.create(base | changes)

@@ -12,18 +12,25 @@ from typing import Any
 
 from omegaconf import DictConfig
 
-from ffrepro.sweep import SweepCallback, report_dir
+from ffrepro.sweep import SweepCallback, hydra_config, report_dir
 
 
 class CalibrationCallback(SweepCallback):
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
         """A calibration section that cannot be searched stops in one line, before the parent
         run opens."""
-        from ffrepro.calibration.search import CalibrationError, check, check_defaults
+        from ffrepro.calibration.search import (SEARCH_IS, CalibrationError, candidate_jobs,
+                                                check, check_defaults, check_variants)  # fmt: skip
+        from ffrepro.robustness import grid
 
         try:
-            check_defaults(config, check(config.calibration))
-        except CalibrationError as err:
+            readings = check(config.calibration)
+            check_defaults(config, readings)
+            check_variants(config)
+            fixed = grid.fixed_overrides(grid.task_overrides(config), SEARCH_IS)
+            hydra_config(config)  # (the jobs' ${hydra:...})
+            grid.check_jobs(candidate_jobs(readings, list(config.calibration.fit_maps), fixed))
+        except (CalibrationError, grid.StudyError) as err:
             print(f"ffrepro: {err}", file=sys.stderr)
             sys.exit(2)
         super().on_multirun_start(config, **kwargs)

@@ -37,6 +37,7 @@ from ffrepro.config import MOST, declared_keys, unsafe_name
 OUTCOME = "calibration.json"  # in the sweep's folder: the search's trials and held-out check
 LAKE100 = "lake100"  # a held-out map that is the shipped lake, not a generated one
 
+SEARCH_IS = "the calibration searches its config's calibration.space"  # (a sweep given)
 _ABSENT = object()
 MOST_TRIALS = 10_000  # trials, a batch of them, TPE's random ones: far above any search's
 
@@ -101,6 +102,13 @@ def check_defaults(config: DictConfig, readings: list[space.Reading]) -> None:
             raise CalibrationError(
                 f"calibration.space.{r.name}.default={space.text(r.default)}: the config has "
                 f"{key}={space.text(value)}; the first trial is the method's reading")
+
+
+def check_variants(config: DictConfig) -> None:
+    missing = sorted(set(objective.TABLE2) - set(config.agent.variants))
+    if missing:
+        raise CalibrationError("agent.variants: a calibration trial runs all four of Table 2 "
+                               f"(agent=all); missing {', '.join(missing)}")  # fmt: skip
 
 
 def map_overrides(m, reading: list[str]) -> list[str]:
@@ -187,10 +195,7 @@ class Search:
         self.cal = config.calibration
         self.readings = check(self.cal)
         check_defaults(config, self.readings)
-        missing = sorted(set(objective.TABLE2) - set(config.agent.variants))
-        if missing:
-            raise CalibrationError("agent.variants: a calibration trial runs all four of Table 2 "
-                                   f"(agent=all); missing {', '.join(missing)}")  # fmt: skip
+        check_variants(config)
         self.sweep_dir = Path(str(config.hydra.sweep.dir))
         self.next_job = 0
         self.started = time.time()

@@ -15,7 +15,7 @@ from hydra.core.utils import JobReturn
 from omegaconf import DictConfig
 
 from ffrepro.robustness import grid
-from ffrepro.sweep import SweepCallback, report_dir
+from ffrepro.sweep import SweepCallback, hydra_config, report_dir
 
 
 def duration(seconds: float) -> str:
@@ -43,12 +43,11 @@ def jobs_done(sweep_dir: Path, since: float) -> int:
 class StudyCallback(SweepCallback):
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
         """A grid that cannot be laid out stops in one line, before the parent run opens."""
-        from hydra.core.override_parser.overrides_parser import OverridesParser
-
         try:
-            grid.fixed_overrides(OverridesParser.create().parse_overrides(
-                list(config.hydra.overrides.task)))  # fmt: skip
-            grid.jobs(config)
+            fixed = grid.fixed_overrides(grid.task_overrides(config))
+            planned = grid.jobs(config)
+            hydra_config(config)  # (the jobs' ${hydra:...})
+            grid.check_jobs([fixed + job for job in planned])
         except grid.StudyError as err:
             print(f"ffrepro: {err}", file=sys.stderr)
             sys.exit(2)

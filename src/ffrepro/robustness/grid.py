@@ -120,10 +120,25 @@ def fixed_overrides(overrides, grid_is: str = GRID_IS) -> list[str]:
     return fixed
 
 
-def check_jobs(planned: list[list[str]], compose) -> None:
+def composed(overrides: list[str]) -> DictConfig:
+    """A job's config, as Hydra composes it (within the running command)."""
+    from hydra import compose
+
+    return compose("config", overrides=list(overrides))
+
+
+def task_overrides(config: DictConfig) -> list:
+    """The command line's overrides, parsed (none outside a command)."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    task = OmegaConf.select(config, "hydra.overrides.task", default=None) or []
+    return OverridesParser.create().parse_overrides(list(task))
+
+
+def check_jobs(planned: list[list[str]], compose=None) -> None:
     """Validate one job's config (``compose(overrides)``) of each level in each curriculum, the
-    others differing only in map and seed: a level no job can run stops the study before any
-    job computes (a bad level stopped only its own jobs, after the others had run)."""
+    others differing only in map and seed: a level no job can run stops the study before its
+    parent run and any job (a bad level stopped only its own jobs, after the others had run)."""
     from ffrepro.config import ConfigError, validate
 
     seen = set()
@@ -131,9 +146,8 @@ def check_jobs(planned: list[list[str]], compose) -> None:
         kind = tuple(o for o in job if not o.startswith(("env.generator.seed=", "seed=")))
         if kind not in seen:
             seen.add(kind)
-            config = compose(job)  # (a sweep's job config has Hydra's own section: not ours)
             try:
-                validate(OmegaConf.masked_copy(config, [k for k in config if k != "hydra"]))
+                validate((compose or composed)(job))
             except ConfigError as err:
                 raise StudyError(f"{err} (the job {' '.join(job)})") from None
 

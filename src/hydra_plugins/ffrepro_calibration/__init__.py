@@ -12,7 +12,6 @@ from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.errors import HydraException
 
-SEARCH_IS = "the calibration searches its config's calibration.space"
 
 
 class CalibrationSweeper(BasicSweeper):
@@ -21,16 +20,12 @@ class CalibrationSweeper(BasicSweeper):
     refused."""
 
     def sweep(self, arguments):
-        from ffrepro.calibration.search import CalibrationError, Search, candidate_jobs
-        from ffrepro.robustness.grid import StudyError, check_jobs, fixed_overrides
+        from ffrepro.calibration.search import SEARCH_IS, CalibrationError, Search
+        from ffrepro.robustness.grid import StudyError, fixed_overrides
 
         parser = OverridesParser.create(config_loader=self.hydra_context.config_loader)
         try:
             fixed = fixed_overrides(parser.parse_overrides(arguments), SEARCH_IS)
-            search = Search(self.config, self.launcher, fixed)
-            load = self.hydra_context.config_loader.load_sweep_config
-            jobs = candidate_jobs(search.readings, list(search.cal.fit_maps), fixed)
-            check_jobs(jobs, lambda job: load(self.config, list(job)))
-            return search.run()
+            return Search(self.config, self.launcher, fixed).run()
         except (CalibrationError, StudyError) as err:
             raise HydraException(str(err)) from None

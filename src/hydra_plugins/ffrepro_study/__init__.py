@@ -21,8 +21,6 @@ class StudySweeper(BasicSweeper):
         try:
             fixed = grid.fixed_overrides(overrides)
             planned = [fixed + job for job in grid.jobs(self.config)]
-            load = self.hydra_context.config_loader.load_sweep_config
-            grid.check_jobs(planned, lambda job: load(self.config, list(job)))
         except grid.StudyError as err:
             raise HydraException(str(err)) from None
         grid.write_plan(self.config, len(planned))
