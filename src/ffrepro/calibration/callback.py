@@ -19,8 +19,14 @@ class CalibrationCallback(SweepCallback):
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
         """A calibration section that cannot be searched stops in one line, before the parent
         run opens."""
-        from ffrepro.calibration.search import (SEARCH_IS, CalibrationError, candidate_jobs,
-                                                check, check_defaults, check_variants)  # fmt: skip
+        from ffrepro.calibration.search import (
+            SEARCH_IS,
+            CalibrationError,
+            candidate_jobs,
+            check,  # fmt: skip
+            check_defaults,
+            check_variants,
+        )
         from ffrepro.robustness import grid
 
         try:

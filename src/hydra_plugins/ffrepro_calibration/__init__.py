@@ -13,7 +13,6 @@ from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.errors import HydraException
 
 
-
 class CalibrationSweeper(BasicSweeper):
     """Runs the search of the config's ``calibration`` section in place of a cartesian product.
     Overrides on the command line apply to every job; sweeping one of them (``a=1,2``) is
