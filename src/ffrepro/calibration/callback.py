@@ -23,7 +23,7 @@ class CalibrationCallback(SweepCallback):
             SEARCH_IS,
             CalibrationError,
             candidate_jobs,
-            check,  # fmt: skip
+            check,
             check_defaults,
             check_variants,
         )
