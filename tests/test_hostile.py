@@ -4,6 +4,7 @@ the reaping race, hangs, values whose arithmetic overflows, faults that left raw
 import contextlib
 import http.server
 import os
+import re
 import string
 import subprocess
 import sys
@@ -626,3 +627,18 @@ def test_a_level_or_choice_no_job_can_run_stops_before_the_parent_run(
     assert stopped.value.code == 2
     err = capsys.readouterr().err
     assert err.startswith(f"ffrepro: {message}") and err.count("\n") == 1
+
+
+@pytest.mark.parametrize("name", ["a/../../b", "..", "a b", ""])
+def test_a_variant_or_factor_name_that_names_no_file_is_refused(make_cfg, name):
+    """They name files and MLflow keys (the probe: MLflow's traceback after the compute, a
+    study that ran)."""
+    from ffrepro.agents.variants import variants_from_config
+    from ffrepro.robustness import grid
+
+    with pytest.raises(ValueError, match=f"^agent.variants: {re.escape(repr(name))} is no name"):
+        variants_from_config({name: {"shield": True, "fear_field": False,
+                                     "adaptive_exploration": False}})  # fmt: skip
+    study = OmegaConf.create({"factors": {name: {"key": "seed", "levels": [0, 1]}}})
+    with pytest.raises(grid.StudyError, match=f"^study.factors: {re.escape(repr(name))} is no"):
+        grid.factors(study)

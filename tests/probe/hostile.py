@@ -489,6 +489,21 @@ def hand() -> list[Case]:
             names="a/../../b",
         ),
         Case(
+            "1 variant name a/../../b (overlay)",
+            [],
+            setup=overlay(
+                'agent:\n  variants:\n    "a/../../b": {shield: true, fear_field: false, '
+                "adaptive_exploration: false}\n"
+            ),
+            names="a/../../b",
+        ),
+        Case(
+            "1 study factor name .. (overlay)",
+            ["-m", "experiment=robustness_smoke"],
+            setup=overlay('study:\n  factors:\n    "..": {key: seed, levels: [0, 1]}\n'),
+            names="study.factors",
+        ),
+        Case(
             "1 tracking.experiment with NUL",
             [],
             setup=overlay('tracking:\n  experiment: "a\\0b"\n'),

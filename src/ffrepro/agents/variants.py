@@ -16,6 +16,7 @@ The paper's four names only label our numbers (:data:`LABELS`) and set them besi
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -41,6 +42,12 @@ class Variant:
     adaptive_exploration: bool
 
 
+def is_name(name) -> bool:
+    """Whether ``name`` may name a variant or a study's factor: letters, digits, ``_`` and ``-``
+    (it names files and MLflow keys: no ``/``, ``..`` or spaces)."""
+    return isinstance(name, str) and re.fullmatch(r"[A-Za-z0-9_-]+", name) is not None
+
+
 def variants_from_config(variants: Mapping) -> list[Variant]:
     """Validated variants from ``agent.variants`` (name -> the three switches)."""
     if not variants:
@@ -49,6 +56,9 @@ def variants_from_config(variants: Mapping) -> list[Variant]:
         )
     out = []
     for name, switches in variants.items():
+        if not is_name(name):
+            raise ValueError(f"agent.variants: {name!r} is no name: letters, digits, _ and - "
+                             "(a variant's name names files and MLflow keys)")  # fmt: skip
         if not isinstance(switches, Mapping):
             raise ValueError(f"agent.variants.{name}={switches!r}: must be a mapping of the "
                              f"switches {', '.join(SWITCHES)}")  # fmt: skip

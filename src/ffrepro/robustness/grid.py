@@ -25,6 +25,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
+from ffrepro.agents.variants import is_name
 from ffrepro.store import write_text
 from ffrepro.sweep import STUDY_PLAN
 
@@ -62,6 +63,9 @@ def factors(study: DictConfig) -> list[Factor]:
         raise StudyError(f"study.factors={given!r}: must be a mapping of factor names to their "
                          "key and levels, or null")  # fmt: skip
     for name, spec in given.items():
+        if not is_name(name):
+            raise StudyError(f"study.factors: {name!r} is no name: letters, digits, _ and - (a "
+                             "factor's name labels its jobs and files)")  # fmt: skip
         key = f"study.factors.{name}"
         if not isinstance(spec, Mapping):
             raise StudyError(f"{key}={spec!r}: must be a mapping (key or override, levels)")
