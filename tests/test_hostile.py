@@ -282,7 +282,7 @@ def test_the_cli_stops_before_any_compute_on_a_stalled_or_foreign_server(
         ("shield.feedback_shield=-1e308", "shield.feedback_shield=-1e+308: must be at most in"),
         ("model.learning_rate=1e12", "model.learning_rate=1000000000000.0: must be at most in"),
         ("curriculum.enabled=maybe", "curriculum.enabled='maybe': must be true or false"),
-        ("curriculum.dense_scale=-1", "curriculum.dense_scale=-1: must be a number in [0.0, 10"),
+        ("curriculum.dense_scale=-1", "curriculum.dense_scale=-1: must be a finite number in [0."),
         # the probe: the other curriculum's counts are checked too
         ("curriculum.episodes=-1", "curriculum.episodes=-1: must be an integer in [1, "),
         ("curriculum=off curriculum.n_e=0", "curriculum.n_e=0: must be an integer in [1, "),

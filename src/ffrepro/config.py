@@ -41,13 +41,13 @@ def _number(cfg, key, low, high, low_open=False, integer=False):
     """A finite number (an integer if ``integer``) in ``[low, high]`` (``(low, ...`` if
     ``low_open``); an infinite bound only means no bound."""
     value = _get(cfg, key)
-    high = min(high, MOST.get(key, high), LARGEST.get(key, high))  # (the message gives them)
+    unbounded = math.inf in (-low, high)  # (before the bounds below, which the message gives)
+    high = min(high, MOST.get(key, high), LARGEST.get(key, high))
     low = max(low, -LARGEST.get(key, -low))
     ok = isinstance(value, int | float) and not isinstance(value, bool)
     ok = ok and (not integer or isinstance(value, int)) and math.isfinite(value)
     ok = ok and (value > low if low_open else value >= low) and value <= high
     if not ok:
-        unbounded = math.inf in (-low, high)
         kind = "an integer" if integer else "a finite number" if unbounded else "a number"
         interval = (
             f"{'(' if low_open or low == -math.inf else '['}{low}, "
