@@ -5,6 +5,7 @@ import contextlib
 import functools
 import http.server
 import os
+import re
 import string
 import subprocess
 import sys
@@ -140,6 +141,37 @@ def test_a_job_folder_outside_its_sweep_folder_is_refused(tmp_path, subdir):
     with pytest.raises(ConfigError, match="^hydra.sweep.subdir="):
         config.inside(tmp_path, subdir, "hydra.sweep.subdir")
     assert config.unsafe_name("${hydra.job.num}") is None
+
+
+@pytest.mark.parametrize("report_name, subdir, sweep_dir, message", [
+    ("..", "${hydra.job.num}", None, "report.name='..': must be a name inside the folder"),
+    (None, "../x", None, "hydra.sweep.subdir='../x': must be a name inside the folder"),
+    (None, "0", "/dev/null/x", "hydra.sweep.dir=/dev/null/x: cannot write there (Not a dir"),
+])  # fmt: skip
+def test_a_sweep_whose_folders_lead_outside_stops_before_the_fork_server_and_mlflow(
+    tmp_path, monkeypatch, capsys, report_name, subdir, sweep_dir, message
+):
+    """The folders are checked first: a refusal took 45 s under load, after the fork server's
+    imports and MLflow's tables."""
+    from ffrepro import sweep
+
+    def reached(*args):
+        raise AssertionError("the fork server or MLflow was reached")
+
+    monkeypatch.setattr(sweep, "hydra_config", lambda config: None)
+    monkeypatch.setattr(sweep.workers, "start_early", reached)
+    monkeypatch.setattr(sweep.runs, "setup", reached)
+    monkeypatch.setattr(runs, "USER_URI", None)
+    cfg = OmegaConf.create({
+        "paths": {"store": str(tmp_path / "store")}, "tracking": {"root": str(tmp_path / "ml")},
+        "report": {"dir": str(tmp_path / "reports"), "name": report_name},
+        "hydra": {"sweep": {"dir": sweep_dir or str(tmp_path / "multirun"), "subdir": subdir}},
+    })  # fmt: skip
+    with pytest.raises(SystemExit) as stopped:
+        sweep.SweepCallback().on_multirun_start(cfg)
+    assert stopped.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"ffrepro: {message}") and err.count("\n") == 1
 
 
 # --- 2. the reaping race ---
@@ -290,12 +322,15 @@ def test_the_cli_stops_before_any_compute_on_a_stalled_or_foreign_server(
         ("shield.feedback_shield=-1e308", "shield.feedback_shield=-1e+308: must be at most in"),
         ("model.learning_rate=1e12", "model.learning_rate=1000000000000.0: must be at most in"),
         ("curriculum.enabled=maybe", "curriculum.enabled='maybe': must be true or false"),
-        ("curriculum.dense_scale=-1", "curriculum.dense_scale=-1: must be a finite number in"),
+        ("curriculum.dense_scale=-1", "curriculum.dense_scale=-1: must be a finite number in [0."),
+        # the probe: the other curriculum's counts are checked too
+        ("curriculum.episodes=-1", "curriculum.episodes=-1: must be an integer in [1, "),
+        ("curriculum=off curriculum.n_e=0", "curriculum.n_e=0: must be an integer in [1, "),
     ],
 )
 def test_a_count_or_value_beyond_its_bound_is_refused_in_one_line(make_cfg, override, message):
     with pytest.raises(ConfigError) as err:
-        validate(make_cfg(override))
+        validate(make_cfg(*override.split()))
     assert str(err.value).startswith(message) and "\n" not in str(err.value), str(err.value)
 
 
@@ -335,8 +370,9 @@ def test_an_empty_store_or_experiment_is_refused_not_taken_for_the_working_direc
                             "report": {"dir": str(tmp_path / "r"), "name": None}})  # fmt: skip
     with pytest.raises(ConfigError, match=r"^FFREPRO_STORE= \(paths.store\): is empty"):
         check_paths(cfg)
-    with pytest.raises(runs.TrackingError, match="^tracking.experiment='': must be a name"):
-        runs.setup(OmegaConf.create({"root": str(tmp_path / "ml"), "experiment": ""}))
+    for name in ("", "a\x00b", "a\nb"):  # (MLflow takes a NUL, the probe found)
+        with pytest.raises(runs.TrackingError, match="^tracking.experiment=.*: must be a name"):
+            runs.setup(OmegaConf.create({"root": str(tmp_path / "ml"), "experiment": name}))
     assert not (tmp_path / "ml").exists()
 
 
@@ -427,6 +463,10 @@ def test_a_map_path_that_is_no_map_file_says_what_it_is(tmp_path, kind, message)
     ("study.maps=[1,1]", "study.maps: 1 is given twice"),
     ("study.seeds=[0,0]", "study.seeds: 0 is given twice"),
     ("study.seeds=[-1]", "study.seeds: -1 is not a master seed, an integer >= 0"),
+    # the probe's
+    ("study.factors=abc", "study.factors='abc': must be a mapping of factor names"),
+    ("study.factors.n_e=abc", "study.factors.n_e='abc': must be a mapping (key or override"),
+    ("study.curricula=[maybe]", "study.curricula: 'maybe' is not a curriculum (on, off)"),
 ])  # fmt: skip
 def test_a_study_grid_that_would_fail_its_jobs_is_refused_before_the_parent_run(
     make_cfg, override, message
@@ -682,3 +722,153 @@ def test_a_truncated_mlflow_db_is_named_in_one_line_and_an_empty_one_warned_abou
     assert f"warning: the MLflow database {tmp_path / 'c' / 'mlflow.db'} is empty" in (
         capsys.readouterr().err
     )
+
+
+# --- the probe's (tests/probe/hostile.py): tracebacks of values of the wrong kind ---
+
+
+def test_a_variant_that_is_no_mapping_of_switches_is_refused_in_one_line(make_cfg):
+    with pytest.raises(ConfigError, match=r"^agent.variants.x=1: must be a mapping of the "
+                       r"switches shield, fear_field, adaptive_exploration$"):
+        validate(make_cfg("+agent.variants.x=1"))
+
+
+@pytest.mark.parametrize("override, message", [
+    ("calibration.sampler_seed=abc", "calibration.sampler_seed='abc': must be an integer >= 0"),
+    ("calibration.space.n_steps.key=fear_field.nsteps",
+     "calibration.space.n_steps.key=fear_field.nsteps: no such config key (a typo?)"),
+    ("agent=shielded", "agent.variants: a calibration trial runs all four of Table 2 (agent=all);"
+     " missing adaptive, fear_field, q"),
+])  # fmt: skip
+def test_a_calibration_that_would_fail_its_jobs_is_refused_before_them(make_cfg, override,
+                                                                        message):
+    from ffrepro.calibration.search import CalibrationError, Search
+
+    cfg = make_cfg("experiment=calibration_smoke", override)
+    with pytest.raises(CalibrationError) as err:
+        Search(cfg, None, [])
+    assert str(err.value) == message
+
+
+def test_stage_report_without_a_sweep_names_report_sweep(tmp_path, monkeypatch):
+    from ffrepro import sweep
+
+    monkeypatch.setattr(sweep.runs, "latest_sweep", lambda experiment: None)
+    cfg = OmegaConf.create({"report": {"sweep": "latest"}, "tracking": {"experiment": "x"}})
+    with pytest.raises(FileNotFoundError, match="^report.sweep=latest: no finished sweep"):
+        sweep.find_sweep(cfg)
+
+
+def test_a_study_level_no_job_can_run_stops_the_study_before_its_jobs(make_cfg, tmp_path):
+    from ffrepro.robustness import grid
+
+    study = ["experiment=robustness_smoke", f"paths.store={tmp_path}"]
+    cfg = make_cfg(*study, "study.factors.n_e.levels=[20,-3]")
+    composed = []
+
+    def compose(job):
+        composed.append(job)
+        return make_cfg(*study, *job)
+
+    with pytest.raises(grid.StudyError) as err:
+        grid.check_jobs(grid.jobs(cfg), compose)
+    assert str(err.value).startswith("curriculum.n_e=-3: must be an integer in [1, ")
+    assert "(the job env.generator.seed=1 seed=0 curriculum=on study.factor=n_e" in str(
+        err.value
+    )
+    assert len(composed) == 5  # one a level and curriculum: 2 + 2 + 1, the map 2 skipped
+    grid.check_jobs(grid.jobs(make_cfg(*study)), compose)  # the defaults pass
+
+
+def test_a_calibration_choice_no_job_can_run_stops_the_search_before_its_jobs(make_cfg, tmp_path):
+    from ffrepro.calibration.search import candidate_jobs, check
+    from ffrepro.robustness import grid
+
+    def jobs(*overrides):
+        section = make_cfg(*cal, *overrides).calibration
+        return candidate_jobs(check(section), section.fit_maps, [])
+
+    cal = ["experiment=calibration_smoke", f"paths.store={tmp_path}"]
+    with pytest.raises(grid.StudyError, match=r"^fear_field.n_steps=-5: must be an integer in "
+                       r"\[1, .* \(the job env.generator.seed=1 fear_field.n_steps=-5 "):
+        grid.check_jobs(jobs("calibration.space.n_steps.choices=[100,-5]"),
+                        lambda job: make_cfg(*cal, *job))  # fmt: skip
+    jobs = jobs()  # each reading's choices, both curricula, the first map
+    assert len(jobs) == 2 * 2 * 2 and all("env.generator.seed=1" in job for job in jobs)
+    grid.check_jobs(jobs, lambda job: make_cfg(*cal, *job))
+
+
+def test_a_full_disk_is_named_before_any_compute(tmp_path):
+    """A full disk takes an empty file: the check writes a byte (the probe: Hydra's own
+    multirun.yaml then failed with a traceback that named no file)."""
+    with small_filesystem(tmp_path / "full", "size=64k") as disk:
+        with contextlib.suppress(OSError), open(disk / "filler", "wb") as out:
+            while True:
+                out.write(b"\0" * 4096)
+                out.flush()
+        with pytest.raises(ConfigError, match=r"^hydra.sweep.dir=x: cannot write there \(No "
+                           "space left on device"):
+            config.writable_folder(disk / "sweep", "hydra.sweep.dir=x")
+
+
+@pytest.mark.skipif(bool(runs.USER_URI), reason="MLFLOW_TRACKING_URI set by the user")
+def test_an_mlflow_db_that_is_a_folder_is_named_not_retried(tmp_path):
+    (tmp_path / "mlflow.db").mkdir()
+    started = time.perf_counter()
+    with pytest.raises(runs.TrackingError, match=f"^{tmp_path / 'mlflow.db'}: is a folder, not "
+                       "the MLflow database"):
+        runs.setup(OmegaConf.create({"root": str(tmp_path), "experiment": "x"}))
+    assert time.perf_counter() - started < 5  # (MLflow retried for minutes)
+
+
+@pytest.mark.parametrize("uri", ["foo://bar", "file:///dev/null/x"])
+def test_a_tracking_uri_mlflow_cannot_use_is_named_in_one_line(tmp_path, monkeypatch, uri):
+    monkeypatch.setattr(runs, "USER_URI", uri)
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)  # (restored after: MLflow exports it)
+    with pytest.raises(runs.TrackingError) as err:
+        runs.setup(OmegaConf.create({"root": str(tmp_path), "experiment": "x"}))
+    assert str(err.value).startswith(f"MLFLOW_TRACKING_URI={uri}: MLflow cannot use it (")
+    assert "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("experiment, override, message", [
+    ("robustness_smoke", "study.factors.n_e.levels=[20,-3]", "curriculum.n_e=-3: must be"),
+    ("calibration_smoke", "calibration.space.n_steps.choices=[100,-5]",
+     "fear_field.n_steps=-5: must be"),
+])  # fmt: skip
+def test_a_level_or_choice_no_job_can_run_stops_before_the_parent_run(
+    make_cfg, tmp_path, capsys, monkeypatch, experiment, override, message
+):
+    from ffrepro.calibration.callback import CalibrationCallback
+    from ffrepro.robustness import callback, grid
+    from ffrepro.sweep import SweepCallback
+
+    def opened(*args, **kwargs):
+        raise AssertionError("the sweep's start (its parent run) was reached")
+
+    given = [f"experiment={experiment}", f"paths.store={tmp_path}", override]
+    monkeypatch.setattr(SweepCallback, "on_multirun_start", opened)
+    monkeypatch.setattr(callback, "hydra_config", lambda config: None)
+    monkeypatch.setattr("ffrepro.calibration.callback.hydra_config", lambda config: None)
+    monkeypatch.setattr(grid, "composed", lambda job: make_cfg(*given, *job))
+    start = (CalibrationCallback if "calibration" in experiment else callback.StudyCallback)()
+    with pytest.raises(SystemExit) as stopped:
+        start.on_multirun_start(make_cfg(*given))
+    assert stopped.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"ffrepro: {message}") and err.count("\n") == 1
+
+
+@pytest.mark.parametrize("name", ["a/../../b", "..", "a b", ""])
+def test_a_variant_or_factor_name_that_names_no_file_is_refused(make_cfg, name):
+    """They name files and MLflow keys (the probe: MLflow's traceback after the compute, a
+    study that ran)."""
+    from ffrepro.agents.variants import variants_from_config
+    from ffrepro.robustness import grid
+
+    with pytest.raises(ValueError, match=f"^agent.variants: {re.escape(repr(name))} is no name"):
+        variants_from_config({name: {"shield": True, "fear_field": False,
+                                     "adaptive_exploration": False}})  # fmt: skip
+    study = OmegaConf.create({"factors": {name: {"key": "seed", "levels": [0, 1]}}})
+    with pytest.raises(grid.StudyError, match=f"^study.factors: {re.escape(repr(name))} is no"):
+        grid.factors(study)

@@ -41,11 +41,13 @@ def _number(cfg, key, low, high, low_open=False, integer=False):
     """A finite number (an integer if ``integer``) in ``[low, high]`` (``(low, ...`` if
     ``low_open``); an infinite bound only means no bound."""
     value = _get(cfg, key)
+    unbounded = math.inf in (-low, high)  # (before the bounds below, which the message gives)
+    high = min(high, MOST.get(key, high), LARGEST.get(key, high))
+    low = max(low, -LARGEST.get(key, -low))
     ok = isinstance(value, int | float) and not isinstance(value, bool)
     ok = ok and (not integer or isinstance(value, int)) and math.isfinite(value)
     ok = ok and (value > low if low_open else value >= low) and value <= high
     if not ok:
-        unbounded = math.inf in (-low, high)
         kind = "an integer" if integer else "a finite number" if unbounded else "a number"
         interval = (
             f"{'(' if low_open or low == -math.inf else '['}{low}, "
@@ -123,12 +125,10 @@ def _validate(cfg: DictConfig) -> None:
         raise ConfigError(
             f"curriculum.dense_reward={c.dense_reward!r}: allowed are {', '.join(DENSE_REWARDS)}"
         )
-    if c.enabled:
-        for key in ("n_e", "tasks"):
-            _number(cfg, f"curriculum.{key}", 1, inf, integer=True)
-        _number(cfg, "curriculum.episodes_after", 0, inf, integer=True)
-    else:
-        _number(cfg, "curriculum.episodes", 1, inf, integer=True)
+    used = ("n_e", "tasks", "episodes_after") if c.enabled else ("episodes",)
+    for key in ("n_e", "tasks", "episodes_after", "episodes"):  # the other curriculum's: null,
+        if key in used or c[key] is not None:  # or a value it could run
+            _number(cfg, f"curriculum.{key}", int(key != "episodes_after"), inf, integer=True)
     for key in ("step", "wall", "hole", "goal"):
         _number(cfg, f"env.rewards.{key}", -inf, inf)
     rewards = cfg.env.rewards
@@ -291,8 +291,9 @@ def writable_folder(path, setting: str) -> None:
         raise ConfigError(f"{setting}: is a file, not a folder")
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryFile(dir=folder):
-            pass
+        with tempfile.TemporaryFile(dir=folder) as probe:  # (a full disk takes an empty file)
+            probe.write(b"\0")
+            probe.flush()
     except OSError as err:
         raise ConfigError(f"{setting}: cannot write there ({err.strerror or err})") from None
 

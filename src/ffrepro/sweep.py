@@ -15,12 +15,12 @@ from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
 from ffrepro import workers
-from ffrepro.config import ConfigError, check_paths, inside
+from ffrepro.config import ConfigError, check_paths, inside, writable_folder
 from ffrepro.store import CannotWrite, write_text
 from ffrepro.tracking import provenance, records, runs
 
 
-def _hydra_config(config: DictConfig) -> None:
+def hydra_config(config: DictConfig) -> None:
     """Make ``${hydra:...}`` interpolations resolvable in the sweep-level callbacks."""
     if not HydraConfig.initialized():
         HydraConfig.instance().set_config(config)
@@ -71,7 +71,9 @@ def find_sweep(config: DictConfig) -> tuple[Path, str | None]:
     if wanted == "latest":
         found = runs.latest_sweep(config.tracking.experiment)
         if found is None:
-            raise FileNotFoundError("no finished sweep in MLflow yet: run a multirun (-m) first")
+            raise FileNotFoundError(
+                "report.sweep=latest: no finished sweep in MLflow yet: run a multirun (-m) first"
+            )
         return Path(found[0]), found[1]
     sweep_dir = runs.sweep_of_run(wanted)
     if sweep_dir is None:
@@ -114,13 +116,14 @@ class SweepCallback(Callback):
         except runs.TrackingError as err:
             print(f"ffrepro: {err}", file=sys.stderr)
             sys.exit(1)
-        workers.start_early(config)  # (it imports while this process opens the parent run)
-        _hydra_config(config)
+        hydra_config(config)
         try:  # Hydra turns a callback's exception into a warning and launches the jobs anyway
-            experiment_id = runs.setup(config.tracking)
-            check_paths(config, report=True)
+            check_paths(config, report=True)  # (first: before the seconds of what follows)
+            writable_folder(config.hydra.sweep.dir, f"hydra.sweep.dir={config.hydra.sweep.dir}")
             subdir = OmegaConf.to_container(config.hydra.sweep, resolve=False)["subdir"]
             inside(config.hydra.sweep.dir, str(subdir), "hydra.sweep.subdir")
+            workers.start_early(config)  # (it imports while this process opens the parent run)
+            experiment_id = runs.setup(config.tracking)
         except (ConfigError, runs.TrackingError) as err:
             print(f"ffrepro: {err}", file=sys.stderr)
             sys.exit(2 if isinstance(err, ConfigError) else 1)
@@ -138,7 +141,7 @@ class SweepCallback(Callback):
             sys.exit(1)
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
-        _hydra_config(config)
+        hydra_config(config)
         sweep_dir = Path(config.hydra.sweep.dir)
         run_id = runs.parent_run_id(sweep_dir)
         if run_id is None:

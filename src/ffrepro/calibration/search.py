@@ -32,11 +32,15 @@ from pathlib import Path
 from omegaconf import DictConfig, OmegaConf
 
 from ffrepro.calibration import objective, space
-from ffrepro.config import inside, unsafe_name
+from ffrepro.config import MOST, declared_keys, inside, unsafe_name
 from ffrepro.store import write_text
 
 OUTCOME = "calibration.json"  # in the sweep's folder: the search's trials and held-out check
 LAKE100 = "lake100"  # a held-out map that is the shipped lake, not a generated one
+
+SEARCH_IS = "the calibration searches its config's calibration.space"  # (a sweep given)
+_ABSENT = object()
+MOST_TRIALS = 10_000  # trials, a batch of them, TPE's random ones: far above any search's
 
 
 class CalibrationError(ValueError):
@@ -45,10 +49,13 @@ class CalibrationError(ValueError):
 
 def check(cal: DictConfig) -> list[space.Reading]:
     """The readings, after the section's own checks (one line naming the key)."""
+    seed = cal.get("sampler_seed")
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise CalibrationError(f"calibration.sampler_seed={seed!r}: must be an integer >= 0")
     for key in ("trials", "batch_trials", "startup_trials"):
-        value = cal.get(key)
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            raise CalibrationError(f"calibration.{key}={value!r}: must be an integer >= 1")
+        if not _count(cal.get(key)):
+            raise CalibrationError(f"calibration.{key}={cal.get(key)!r}: must be an integer in "
+                                   f"[1, {MOST_TRIALS}]")
     for key in ("fit_maps", "heldout_maps"):
         maps = list(cal.get(key) or ())
         if not maps:
@@ -64,9 +71,9 @@ def check(cal: DictConfig) -> list[space.Reading]:
     if why is not None:
         raise CalibrationError(f"calibration.study_name={cal.get('study_name')!r}: {why}")
     tests = cal.get("heldout_tests")
-    if tests is not None and (isinstance(tests, bool) or not isinstance(tests, int) or tests < 1):
-        raise CalibrationError(f"calibration.heldout_tests={tests!r}: must be an integer >= 1, "
-                               "or null (the trials' tests)")  # fmt: skip
+    if tests is not None and not _count(tests, MOST["tests"]):
+        raise CalibrationError(f"calibration.heldout_tests={tests!r}: must be an integer in "
+                               f"[1, {MOST['tests']}], or null (the trials' tests)")  # fmt: skip
     shared = {str(m) for m in cal.fit_maps} & {str(m) for m in cal.heldout_maps}
     if shared:
         raise CalibrationError(f"calibration.heldout_maps: {sorted(shared)} also fitted "
@@ -86,6 +93,10 @@ def storage(config: DictConfig) -> str:
     return f"sqlite:///{path}.db"
 
 
+def _count(value, most: int = MOST_TRIALS) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and 1 <= value <= most
+
+
 def check_defaults(config: DictConfig, readings: list[space.Reading]) -> None:
     """A reading of one key must default to the config's value: the first trial is the
     method's reading."""
@@ -93,11 +104,21 @@ def check_defaults(config: DictConfig, readings: list[space.Reading]) -> None:
         if r.kind == "options" or not r.override.endswith("={value}"):
             continue
         key = r.override.removesuffix("={value}")
-        value = OmegaConf.select(config, key, default=None)
+        value = OmegaConf.select(config, key, default=_ABSENT)
+        if value is _ABSENT and key not in declared_keys():
+            raise CalibrationError(f"calibration.space.{r.name}.key={key}: no such config key "
+                                   "(a typo?)")  # fmt: skip
         if value is not None and space.text(value) != space.text(r.default):
             raise CalibrationError(
                 f"calibration.space.{r.name}.default={space.text(r.default)}: the config has "
                 f"{key}={space.text(value)}; the first trial is the method's reading")
+
+
+def check_variants(config: DictConfig) -> None:
+    missing = sorted(set(objective.TABLE2) - set(config.agent.variants))
+    if missing:
+        raise CalibrationError("agent.variants: a calibration trial runs all four of Table 2 "
+                               f"(agent=all); missing {', '.join(missing)}")  # fmt: skip
 
 
 def map_overrides(m, reading: list[str]) -> list[str]:
@@ -121,6 +142,16 @@ def jobs_of(readings: list[space.Reading], params: dict, maps, labels: list[str]
     """A reading's jobs: every map, both curricula."""
     return [[*fixed, *map_overrides(m, space.overrides(readings, params, c)), f"curriculum={c}",
              *labels] for m in maps for c in objective.CURRICULA]  # fmt: skip
+
+
+def candidate_jobs(readings: list[space.Reading], maps, fixed: list[str]) -> list[list[str]]:
+    """A job at each reading's every choice (a range's ends), the others at their defaults, on
+    the first of ``maps``: what :func:`ffrepro.robustness.grid.check_jobs` validates."""
+    defaults, out = space.defaults(readings), []
+    for r in readings:
+        for value in r.values if r.kind in ("choices", "options") else r.values[:2]:
+            out += jobs_of(readings, defaults | {r.name: value}, maps[:1], [], fixed)
+    return out
 
 
 def scored(summaries: list[dict]) -> dict:
@@ -174,6 +205,7 @@ class Search:
         self.cal = config.calibration
         self.readings = check(self.cal)
         check_defaults(config, self.readings)
+        check_variants(config)
         self.sweep_dir = Path(str(config.hydra.sweep.dir))
         self.next_job = 0
         self.started = time.time()

@@ -12,8 +12,6 @@ from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.errors import ConfigCompositionException
 
-SEARCH_IS = "the calibration searches its config's calibration.space"
-
 
 class CalibrationSweeper(BasicSweeper):
     """Runs the search of the config's ``calibration`` section in place of a cartesian product.
@@ -23,7 +21,7 @@ class CalibrationSweeper(BasicSweeper):
     :func:`ffrepro.tracking.runs.fail_left_open`)."""
 
     def sweep(self, arguments):
-        from ffrepro.calibration.search import CalibrationError, Search
+        from ffrepro.calibration.search import SEARCH_IS, CalibrationError, Search
         from ffrepro.config import ConfigError
         from ffrepro.robustness.grid import StudyError, fixed_overrides
         from ffrepro.store import CannotWrite
