@@ -76,11 +76,11 @@ def section(**changes):
     ({"trials": 10**12}, "calibration.trials=1000000000000: must be an integer in .1, 10000.$"),
     ({"heldout_tests": 10**12}, "calibration.heldout_tests=1000000000000: must be an integer "
      "in .1, 10000."),
-    ({"study_name": "../../x"}, "calibration.study_name='../../x': must be a name"),
-    ({"study_name": "/tmp/x"}, "calibration.study_name='/tmp/x': must be a name"),
-    ({"study_name": "a/b"}, "calibration.study_name='a/b': must be a name"),
-    ({"study_name": ""}, "calibration.study_name='': must be a name"),
-    ({"study_name": "a\x01"}, r"calibration.study_name='a\\x01': must be a name"),
+    ({"study_name": "../../x"}, "calibration.study_name='../../x': must be a name inside"),
+    ({"study_name": "/tmp/x"}, "calibration.study_name='/tmp/x': is an absolute path"),
+    ({"study_name": ""}, "calibration.study_name='': must be a name inside"),
+    ({"study_name": "."}, "calibration.study_name='.': must name a file"),
+    ({"study_name": "a\x01"}, r"calibration.study_name='a\\x01': contains the control"),
 ])
 def test_a_bad_section_is_refused_naming_its_key(changes, says):
     with pytest.raises(CalibrationError, match=says):
