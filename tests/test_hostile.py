@@ -66,9 +66,9 @@ def test_a_link_out_of_report_dir_is_refused(tmp_path):
 
 NAMES = st.lists(
     st.one_of(st.sampled_from(["..", ".", "", "/", "~", "a", "\x00", "\n", "\x7f"]),
-              st.text(string.printable, max_size=4)),
+              st.text(string.printable.replace("$", ""), max_size=4)),
     max_size=6,
-).map("".join)  # fmt: skip
+).map("".join)  # fmt: skip  (no "$": "${" is an interpolation, which OmegaConf resolves first)
 
 
 @settings(max_examples=300, deadline=None)
