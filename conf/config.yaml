@@ -23,6 +23,10 @@ paths:
 store:                # what the result store keeps (python -m ffrepro.store du | verify | gc)
   keep_q_tables: false           # also each job's final runtime Q-tables (V x T x S x 4, float64;
                                  # no stage reads them)
+  keep_pretraining_q_tables: false   # keep the pretrainings' Q-tables (T x S x 4, float64: most of
+                                 # the store) after the sweep; false: its end removes those its
+                                 # jobs used, and a later job whose runtime is not stored pretrains
+                                 # again (the same numbers)
 
 report:               # the sweep's report (reports/<name>/), method §10-11
   dir: ${hydra:runtime.cwd}/reports

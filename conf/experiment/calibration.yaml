@@ -18,6 +18,8 @@ report:
   fig8_forms: [none]            # the calibration reads Table 2 and the claims, no Fig. 8
   fig9_episodes_per_period: 0   # no Fig. 9 trace
   job_figures: false            # no per-job PNGs
+store:
+  keep_pretraining_q_tables: true   # a resumed or extended search reuses the trials' pretrainings
 calibration:
   trial: null                   # a job's labels, set by the sweeper: its trial number,
   part: null                    # and fit | heldout_defaults | heldout_best

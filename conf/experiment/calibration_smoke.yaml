@@ -31,6 +31,8 @@ report:
   fig8_forms: [none]
   fig9_episodes_per_period: 0
   job_figures: false
+store:
+  keep_pretraining_q_tables: true   # as the search's (experiment=calibration)
 calibration:
   trial: null
   part: null

@@ -98,6 +98,7 @@ def _validate(cfg: DictConfig) -> None:
     _choice(cfg, "exploration.buffer", BUFFERS)
     _bool(cfg, "fear_field.reset_on_retrain")
     _bool(cfg, "store.keep_q_tables")
+    _bool(cfg, "store.keep_pretraining_q_tables")
     _choice(cfg, "fear_field.width_rule", WIDTH_RULES)
     _number(cfg, "curriculum.runtime_epsilon", 0.0, 1.0)
     _choice(cfg, "qlearning.shared_updates", SHARED_UPDATES)

@@ -31,6 +31,7 @@ from ffrepro.stages import figures as figures_stage
 from ffrepro.stages import metrics as metrics_stage
 from ffrepro.stages import pretrain as pretrain_stage
 from ffrepro.stages import runtime as runtime_stage
+from ffrepro.store import PRETRAIN
 from ffrepro.tracking import provenance, records, runs
 from ffrepro.tracking.records import Logged, PretrainingHeadline
 
@@ -42,6 +43,7 @@ class Carried:
     """What a step passes on to the later ones."""
 
     pretrained: Pretrained | None = None
+    q_tables: bool = True  # the job reads its pretraining's Q-tables (:func:`needs_q_tables`)
     result: RuntimeResult | None = None
     metrics: metrics_stage.JobMetrics | None = None
 
@@ -58,15 +60,17 @@ def setup_step(job: JobContext, _: Carried) -> tuple[dict, Logged]:
 
 
 def pretrain_step(job: JobContext, carried: Carried) -> tuple[dict, Logged]:
-    carried.pretrained, cached = pretrain_stage.run(job)
+    carried.pretrained, cached = pretrain_stage.run(job, q_table=carried.q_tables)
     p = carried.pretrained
-    summary = {"greedy_success": p.greedy_success, "cached": cached, "loop_seconds": p.loop_seconds}
-    stored = job.store.path("pretrain", job.pretrain_key(job.pretrain_settings()))
+    key = job.pretrain_key(job.pretrain_settings())
+    summary = {"greedy_success": p.greedy_success, "cached": cached, "loop_seconds": p.loop_seconds,
+               "key": key}  # (the sweep's end removes its Q-tables: ffrepro.sweep)
+    stored = job.store.path(PRETRAIN, key)
     logged = records.pretraining(PretrainingHeadline(
         greedy_success=p.greedy_success,
         goal_rate_last_100=float((p.outcome[:, -100:] == GOAL).mean()),
     ))  # fmt: skip
-    logged.store_entries.append((stored, "pretrain"))
+    logged.store_entries.append((stored, "pretrain"))  # (not the Q-tables: a cache)
     return {"pretrain": summary}, logged
 
 
@@ -113,6 +117,14 @@ def figures_step(job: JobContext, carried: Carried) -> tuple[dict, Logged]:
     return {"figures": data.seconds}, Logged(artifacts=[(path, "figures") for path in paths])
 
 
+def needs_q_tables(job: JobContext, stages: tuple[str, ...]) -> bool:
+    """The job reads its pretraining's Q-tables: it runs the runtime (or pretrains for a later
+    one) and its runtime results are not stored, or it runs Fig. 9's trace and that is not."""
+    runtime = "runtime" in stages or stages == ("pretrain",)
+    return (runtime and not job.store.path("runtime", job.runtime_key()).exists()) or (
+        "figures" in stages and figures_stage.needs_fig9(job))
+
+
 def plan(
     job: JobContext, stages: tuple[str, ...], carried: Carried
 ) -> tuple[tuple[str, ...], list[Step]]:
@@ -128,6 +140,7 @@ def plan(
             stored = [stored_runtime_step]
     steps: list[Step] = [setup_step]
     if {"pretrain", "runtime", "figures"} & set(stages):
+        carried.q_tables = needs_q_tables(job, stages)
         steps.append(pretrain_step)
     steps += [runtime_step] if "runtime" in stages else stored
     if {"metrics", "figures"} & set(stages):

@@ -9,8 +9,11 @@ result reads back bit for bit. Entries of the format before (full types, uncompr
 they are.
 Pretraining is the cache: any later job, in any process or launcher, that would pretrain the same
 thing loads it instead, and a per-key file lock makes concurrent jobs with the same key compute it
-once. Runtime results are stored and reused the same way (a sweep run again redoes only the
-unfinished jobs).
+once. Its Q-tables, which only a later runtime (or Fig. 9's trace) reads, are an entry of their own
+(:data:`Q_TABLES`, the pretraining's key), which a sweep's end removes unless
+``store.keep_pretraining_q_tables``; in entries written before, they are the pretraining's ``q``.
+Runtime results are stored and reused the same way (a sweep run again redoes only the unfinished
+jobs).
 
 Files are written through a temporary file and a rename, so an interrupted job never leaves a
 half-written one. Each ``.npz`` carries a SHA-256 of its arrays (:data:`CHECKSUM`); one that does
@@ -30,6 +33,7 @@ import hashlib
 import json
 import os
 import sys
+import zipfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -45,6 +49,9 @@ CHECKSUM = "__sha256__"
 DTYPES = "__dtypes__"
 #: The entry format :meth:`Store.save` writes (in each entry's ``.json``; none: the one before).
 FORMAT = 2
+#: The kind of a pretraining's Q-tables (keyed by the pretraining's key); the pretraining is
+#: :data:`PRETRAIN`, whose entries written before them hold their Q-tables as ``q``.
+Q_TABLES, PRETRAIN = "pretrain_q", "pretrain"
 _NARROW_INTS = (np.uint8, np.int8, np.uint16, np.int16, np.uint32, np.int32, np.uint64)
 
 
@@ -228,6 +235,22 @@ class Store:
         narrow = {name: narrowest(value) for name, value in arrays.items()}
         return write_npz(path, narrow | {DTYPES: np.array(json.dumps(dtypes, sort_keys=True))})
 
+    def remove_q_tables(self, key: str, dry_run: bool = False) -> int:
+        """Remove the Q-tables of the pretraining ``key`` (their entry; in a pretraining entry
+        written before, its ``q``), under the pretraining's lock. Returns the bytes freed (or
+        that would be)."""
+        with self.locked(PRETRAIN, key):
+            own = self.path(Q_TABLES, key)
+            files = [p for p in (own, own.with_suffix(".json")) if p.exists()]
+            freed = sum(p.stat().st_size for p in files)
+            inside = q_inside(self.path(PRETRAIN, key))
+            if not dry_run:
+                for path in files:
+                    path.unlink()
+                if inside:
+                    _strip_q(self.path(PRETRAIN, key))
+            return freed + inside
+
 
 def widened(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """A compact entry's arrays in their types before narrowing (an older entry: as it is)."""
@@ -236,6 +259,31 @@ def widened(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         return arrays
     return {name: arrays[name].astype(dtype, copy=False)
             for name, dtype in json.loads(str(dtypes)).items()}
+
+
+def q_inside(path: Path) -> int:
+    """The compressed bytes of the ``q`` inside a pretraining entry written before
+    :data:`Q_TABLES` (0: none, or no such entry)."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            return archive.getinfo("q.npy").compress_size
+    except (OSError, KeyError, zipfile.BadZipFile):
+        return 0
+
+
+def _strip_q(path: Path) -> None:
+    """Write the pretraining entry at ``path`` again without its ``q`` (its other arrays as they
+    are stored, its checksum anew); a damaged one is left for its next reader to set aside."""
+    try:
+        arrays = read_npz(path)
+    except Damaged:
+        return
+    arrays.pop("q", None)
+    if DTYPES in arrays:
+        dtypes = json.loads(str(arrays[DTYPES]))
+        dtypes.pop("q", None)
+        arrays[DTYPES] = np.array(json.dumps(dtypes, sort_keys=True))
+    write_npz(path, arrays)
 
 
 class NotFinite(ValueError):
@@ -287,10 +335,14 @@ def _mb(n: int) -> str:
 def du(root: Path) -> None:
     """Bytes by kind and by code version (the current one marked), and in all."""
     current = source_hash()
-    by_kind, by_code, total, count = {}, {}, 0, 0
+    by_kind, by_code, total, count, old_q = {}, {}, 0, 0, 0
     for kind, path, meta in entries(root):
         size = _size(path)
-        by_kind[kind] = by_kind.get(kind, 0) + size
+        inside = q_inside(path) if kind == PRETRAIN else 0  # (an entry written before)
+        by_kind[kind] = by_kind.get(kind, 0) + size - inside
+        if inside:
+            by_kind[Q_TABLES] = by_kind.get(Q_TABLES, 0) + inside
+            old_q += inside
         code = code_of(meta)
         by_code[code] = by_code.get(code, 0) + size
         total, count = total + size, count + 1
@@ -298,6 +350,9 @@ def du(root: Path) -> None:
     print(f"store {root}: {count} entries, {_mb(total)}")
     for kind, size in sorted(by_kind.items()):
         print(f"  kind {kind:12s} {_mb(size):>12s}")
+    if old_q:
+        print(f"  ({_mb(old_q)} of {Q_TABLES} inside {PRETRAIN} entries written before: "
+              "gc --q-tables removes them)")
     for code, size in sorted(by_code.items()):
         mark = "  (this code version)" if code == current else ""
         print(f"  code {code:16s} {_mb(size):>12s}{mark}")
@@ -345,6 +400,21 @@ def gc(root: Path, older_than: float | None = None, dry_run: bool = False) -> in
     return freed
 
 
+def gc_q_tables(root: Path, dry_run: bool = False) -> int:
+    """Remove every pretraining's Q-tables (a later runtime of such a pretraining pretrains again,
+    to the same numbers). Says what it frees first; returns the bytes freed (or that would be)."""
+    store = Store(root)
+    keys = sorted({p.stem for p in root.glob(f"{Q_TABLES}/*.npz")}
+                  | {p.stem for p in root.glob(f"{PRETRAIN}/*.npz") if q_inside(p)})
+    freed = sum(store.remove_q_tables(key, dry_run=True) for key in keys)
+    verb = "would free" if dry_run else "frees"
+    print(f"gc {root}: the Q-tables of {len(keys)} pretrainings; {verb} {_mb(freed)}")
+    if not dry_run:
+        for key in keys:
+            store.remove_q_tables(key)
+    return freed
+
+
 def _date(when: float) -> str:
     return datetime.datetime.fromtimestamp(when, datetime.UTC).isoformat()
 
@@ -370,8 +440,12 @@ def main(argv: list[str] | None = None) -> int:
     commands.add_parser("verify", help="check every entry's checksum (exit 1 if one is damaged)")
     collect = commands.add_parser(
         "gc", help="remove entries of other code versions (or older than a date)")
-    collect.add_argument("--older-than", type=_parse_date, metavar="DATE",
-                         help="remove the entries written before DATE (UTC) instead")
+    which = collect.add_mutually_exclusive_group()
+    which.add_argument("--older-than", type=_parse_date, metavar="DATE",
+                       help="remove the entries written before DATE (UTC) instead")
+    which.add_argument("--q-tables", action="store_true",
+                       help="remove the pretrainings' Q-tables instead (a cache: a later runtime "
+                            "of theirs pretrains again)")
     collect.add_argument("--dry-run", action="store_true", help="say what it frees, remove nothing")
     args = parser.parse_args(argv)
     root = Path(args.store)
@@ -381,6 +455,8 @@ def main(argv: list[str] | None = None) -> int:
         du(root)
     elif args.command == "verify":
         return 1 if verify(root) else 0
+    elif args.q_tables:
+        gc_q_tables(root, args.dry_run)
     else:
         gc(root, args.older_than, args.dry_run)
     return 0

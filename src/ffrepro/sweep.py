@@ -1,8 +1,10 @@
 """The sweep's start and end: a Hydra callback that opens the parent MLflow run and, when all
-jobs are done, builds the report across them (:mod:`ffrepro.report.build`) into it."""
+jobs are done, builds the report across them (:mod:`ffrepro.report.build`) into it, then removes
+the Q-tables of the pretrainings its jobs used from the store (:func:`remove_q_tables`)."""
 
 from __future__ import annotations
 
+import json
 import sys
 import time
 import traceback
@@ -16,7 +18,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from ffrepro import workers
 from ffrepro.config import ConfigError, check_paths, inside
-from ffrepro.store import CannotWrite, write_text
+from ffrepro.store import CannotWrite, Store, write_text
 from ffrepro.tracking import provenance, records, runs
 
 
@@ -151,6 +153,7 @@ class SweepCallback(Callback):
                       "ended FAILED", file=sys.stderr)  # fmt: skip
                 sys.exit(1)
             print(f"sweep: report in {out}")
+            remove_q_tables(config, sweep_dir)
         runs.end_run(run_id, runs.FINISHED)
         print(f"sweep: MLflow parent run {run_id}")
 
@@ -159,6 +162,24 @@ class SweepCallback(Callback):
         left; the sweep then builds no report)."""
         if job_return.status == JobStatus.FAILED:
             fail_sweep(config.hydra.sweep.dir, config.tracking)
+
+
+def remove_q_tables(config: DictConfig, sweep_dir: Path) -> int:
+    """Remove the Q-tables of the pretrainings the sweep's jobs used, unless
+    ``store.keep_pretraining_q_tables``: a cache the report does not read, and the largest part of
+    the store. A rerun loads the rest (its runtime results are stored); a job whose runtime is not
+    stored pretrains again, to the same numbers. Returns the bytes freed."""
+    if config.store.keep_pretraining_q_tables:
+        return 0
+    keys = set()
+    for path in sweep_dir.glob("*/summary.json"):
+        keys.add(json.loads(path.read_text()).get("pretrain", {}).get("key"))
+    keys.discard(None)
+    store = Store(config.paths.store)
+    freed = [store.remove_q_tables(key) for key in sorted(keys)]
+    print(f"sweep: removed the Q-tables of {sum(map(bool, freed))} pretrainings from the store "
+          f"({sum(freed) / 1e6:,.1f} MB; store.keep_pretraining_q_tables=true keeps them)")
+    return sum(freed)
 
 
 def fail_sweep(sweep_dir: str | Path, tracking_cfg: DictConfig) -> None:

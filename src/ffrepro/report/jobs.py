@@ -155,7 +155,7 @@ def rebuild(job: JobContext) -> None:
     from ffrepro.stages import runtime as runtime_stage
 
     result = runtime_stage.load(job)
-    pretrained = pretrain_stage.run(job)[0]
+    pretrained = pretrain_stage.run(job, q_table=result is None)[0]
     if result is None:
         result = runtime_stage.run(job, pretrained)[0]
     data = figures_stage.run(job, pretrained)
@@ -225,9 +225,10 @@ def counted_once(jobs: list[JobData]) -> list[JobData]:
 
 
 def fig9_data(job: JobData, episodes_per_period: int) -> dict | None:
-    """Fig. 9's trace: the one the job stored (``fig9.npz``, curriculum-on jobs), else run now
-    from the job's stored pretraining (None if that is not in the store: a code edit changes its
-    key, and pretraining now would mix code versions, and take minutes)."""
+    """Fig. 9's trace: the one the job stored (``fig9.npz``, curriculum-on jobs), else the
+    store's, else run now from the job's stored pretraining and its Q-tables (None if they are not
+    in the store: a code edit changes their key, a sweep's end removes the Q-tables, and
+    pretraining now would mix code versions, and take minutes)."""
     stored = job.folder / "fig9.npz"
     if stored.exists():
         try:
@@ -241,11 +242,16 @@ def fig9_data(job: JobData, episodes_per_period: int) -> dict | None:
     from ffrepro.stages import pretrain as pretrain_stage
 
     runner = JobContext(job.cfg, job.folder, quiet=True)
-    pretrained = pretrain_stage.load(runner)
+    stored = runner.store.load(figures_stage.FIG9, figures_stage.fig9_key(runner,
+                                                                          episodes_per_period))
+    if stored is not None:
+        return stored
+    pretrained = pretrain_stage.load(runner, q_table=True)
     if pretrained is None and pretrain_stage.damaged(runner):  # this code version's: again
         pretrained = pretrain_stage.run(runner)[0]
     if pretrained is None:  # pretraining now would mix code versions, and take minutes
-        print(f"report: fig9 left out: the pretraining of {job.folder} is not in the store "
-              f"{runner.store.root} for this code version; rerun the sweep to draw it")
+        print(f"report: fig9 left out: the pretraining of {job.folder} and its Q-tables are not "
+              f"in the store {runner.store.root} for this code version; rerun the sweep to draw "
+              "it")
         return None
-    return figures_stage.fig9_trace(runner, pretrained, episodes_per_period)
+    return figures_stage.fig9(runner, pretrained, episodes_per_period)

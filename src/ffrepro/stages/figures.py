@@ -3,13 +3,16 @@
 The curriculum-off job also pretrains once per extra dense-reward form (``report.fig8_forms``,
 from the cache after the first time), so that one default sweep yields every panel of Fig. 8.
 The curriculum-on job runs Fig. 9's trace, so the report only draws it
-(``report.fig9_episodes_per_period=0``: no trace, no Fig. 9). The pipeline writes both to the job's
+(``report.fig9_episodes_per_period=0``: no trace, no Fig. 9), and stores it (:data:`FIG9`): a job
+run again loads it, without the pretraining's Q-tables. The pipeline writes both to the job's
 folder (:func:`ffrepro.report.jobs.write_figure_data`) and draws the job's own PNGs
 (``report.job_figures``).
 """
 
 from __future__ import annotations
 
+import hashlib
+import inspect
 import time
 from typing import NamedTuple
 
@@ -21,6 +24,10 @@ from ffrepro.drivers.pretraining import Pretrained
 from ffrepro.envs.schedule import FIG9_SLIPS
 from ffrepro.kernels.agent import TRACE_FIELDS
 from ffrepro.stages import pretrain as pretrain_stage
+from ffrepro.store import key_of
+
+#: The store's kind of Fig. 9's traces.
+FIG9 = "fig9"
 
 
 class FigureData(NamedTuple):
@@ -60,6 +67,39 @@ def fig9_trace(job: JobContext, pretrained: Pretrained, episodes_per_period: int
     }
 
 
+def fig9_key(job: JobContext, episodes_per_period: int) -> str:
+    """The trace's key: the runtime results' (the job's pretraining, variants, settings, code
+    version), the periods' length and the code of :func:`fig9_trace` (outside the code version)."""
+    code = hashlib.sha256(inspect.getsource(fig9_trace).encode()).hexdigest()
+    return key_of({"runtime": job.runtime_key(), "episodes_per_period": episodes_per_period,
+                   "trace": code})  # fmt: skip
+
+
+def fig9(job: JobContext, pretrained: Pretrained, episodes_per_period: int) -> dict | None:
+    """Fig. 9's trace (:func:`fig9_trace`) from the store, else run from ``pretrained``'s
+    Q-tables (without them, loaded or pretrained again) and stored."""
+    if not any(v.fear_field for v in job.variants):
+        return None
+    key = fig9_key(job, episodes_per_period)
+    with job.store.locked(FIG9, key):
+        stored = job.store.load(FIG9, key)
+        if stored is not None:
+            return stored
+        if pretrained.q is None:
+            pretrained = pretrain_stage.run(job)[0]
+        trace = fig9_trace(job, pretrained, episodes_per_period)
+        job.store.save(FIG9, key, trace, {"episodes_per_period": episodes_per_period})
+        return trace
+
+
+def needs_fig9(job: JobContext) -> bool:
+    """The job runs Fig. 9's trace (with the curriculum, ``report.fig9_episodes_per_period`` > 0,
+    a Fear Field variant) and the store does not hold it."""
+    n = job.cfg.report.fig9_episodes_per_period
+    return bool(job.cfg.curriculum.enabled and n and any(v.fear_field for v in job.variants)
+                and not job.store.path(FIG9, fig9_key(job, n)).exists())  # fmt: skip
+
+
 def run(job: JobContext, pretrained: Pretrained) -> FigureData:
     """Fig. 8's pretrainings and Fig. 9's trace, with the seconds spent in Fig. 8's extra
     pretrainings (those not from the cache: loop, model fit, store) and in Fig. 9's trace run."""
@@ -76,7 +116,7 @@ def run(job: JobContext, pretrained: Pretrained) -> FigureData:
                 seconds["fig8_pretrain_seconds"] += 0.0 if cached else time.perf_counter() - start
     start = time.perf_counter()
     n_fig9 = job.cfg.report.fig9_episodes_per_period  # 0: no Fig. 9
-    fig9 = fig9_trace(job, pretrained, n_fig9) if on and n_fig9 else None
-    if fig9 is not None:
+    trace = fig9(job, pretrained, n_fig9) if on and n_fig9 else None
+    if trace is not None:
         seconds["fig9_trace_seconds"] = time.perf_counter() - start
-    return FigureData(forms, fig9, seconds)
+    return FigureData(forms, trace, seconds)

@@ -11,17 +11,21 @@ from ffrepro.context import JobContext
 from ffrepro.drivers.pretraining import Pretrained
 from ffrepro.drivers.runtime import RuntimeResult, adapt
 from ffrepro.progress import progress
+from ffrepro.stages import pretrain as pretrain_stage
 from ffrepro.store import finite
 
 
 def run(job: JobContext, pretrained: Pretrained) -> tuple[RuntimeResult, bool]:
     """The runtime results of ``job``, from the store if they are there (the flag says so),
-    else computed and stored. Concurrent jobs with the same key compute them once."""
+    else computed and stored from ``pretrained``'s Q-tables (without them, loaded or pretrained
+    again: the entry was found damaged). Concurrent jobs with the same key compute them once."""
     key = job.runtime_key()
     with job.store.locked("runtime", key):
         stored = job.store.load("runtime", key)  # (a damaged entry is set aside: None)
         if stored is not None:
             return RuntimeResult.from_arrays(stored), True
+        if pretrained.q is None:
+            pretrained = pretrain_stage.run(job)[0]
         slips = job.schedule.slips()
         total = len(job.variants) * job.cfg.tests * len(slips)
         with progress(total, "runtime episodes", disable=job.quiet) as bar:
