@@ -201,6 +201,40 @@ def test_pretraining_is_cached_across_jobs_and_later_stages_read_the_store(tmp_p
     )
 
 
+def report_files(folder: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+
+
+@pytest.mark.slow
+def test_a_sweep_leaves_no_q_tables_and_its_rerun_computes_nothing(tmp_path):
+    """The sweep's end removes the pretraining's Q-tables (a cache); run again, its jobs load
+    the rest, their runtime results and Fig. 9's trace: nothing computed, the same report. A job
+    whose runtime results are gone pretrains again, to the same numbers."""
+    store, report = tmp_path / ".ffrepro", tmp_path / "reports" / "one"
+    sweep = [*TINY[:2], "agent=adaptive", "tests=1", "report.name=one"]  # (Fig. 9: a Fear Field)
+    first = ffrepro("-m", *sweep, cwd=tmp_path)
+    assert "removed the Q-tables of 1 pretrainings" in first.stdout
+    assert not list(store.glob("pretrain_q/*")) and len(list(store.glob("fig9/*.npz"))) == 1
+    files = report_files(report)
+    assert "fig9.png" in files
+    again = ffrepro("-m", *sweep, cwd=tmp_path)
+    assert "again" not in again.stdout
+    (rerun,) = summaries(tmp_path)[1:]
+    assert rerun["pretrain"]["cached"] and rerun["runtime"]["cached"]
+    assert rerun["figures"]["fig9_trace_seconds"] < 1  # (loaded: the trace run takes seconds)
+    assert report_files(report) == files
+    # its runtime results removed: pretrained again, the same numbers; kept with the option
+    (stored,) = store.glob("runtime/*.npz")
+    stored.unlink()
+    third = ffrepro("-m", *sweep, "store.keep_pretraining_q_tables=true", cwd=tmp_path)
+    assert "again: its Q-tables are not in the store" in third.stdout
+    (redone,) = summaries(tmp_path)[2:]
+    assert not redone["pretrain"]["cached"] and not redone["runtime"]["cached"]
+    assert redone["variants"] == summaries(tmp_path)[0]["variants"]
+    assert report_files(report) == files
+    assert len(list(store.glob("pretrain_q/*.npz"))) == 1
+
+
 @pytest.mark.slow
 def test_a_stage_without_its_inputs_fails_cleanly_and_its_run_is_failed(tmp_path):
     out = ffrepro(*TINY, "stage=metrics", cwd=tmp_path, check=False)
@@ -285,14 +319,24 @@ def test_the_sweep_report_has_every_file_with_finite_numbers_and_rebuilds_on_dem
     # job stored, also without the sweep's pretraining in the store (a code edit changes its key)
     (out / "summary.md").unlink()
     assert len(list(tmp_path.glob("multirun/*/*/*/fig9.npz"))) == 1  # the CL job's
-    for stored in (tmp_path / ".ffrepro" / "pretrain").glob("*.npz"):
+    store = tmp_path / ".ffrepro"
+    assert not list(store.glob("pretrain_q/*.npz"))  # the sweep's end removed them
+    assert len(list(store.glob("fig9/*.npz"))) == 1  # the trace, stored too
+    for stored in (store / "pretrain").glob("*.npz"):
         stored.unlink()
     again = ffrepro("stage=report", "report.name=again", cwd=tmp_path)
     assert "report of" in again.stdout
     assert (tmp_path / "reports" / "again" / "summary.md").exists()
     assert (tmp_path / "reports" / "again" / "fig9.png").exists()
-    # without the trace either, no fig9, and nothing is pretrained
+    # without the job's trace, the store's: the same Fig. 9
     for trace in tmp_path.glob("multirun/*/*/*/fig9.npz"):
+        trace.unlink()
+    (tmp_path / "reports" / "again" / "fig9.png").rename(tmp_path / "fig9.png")
+    ffrepro("stage=report", "report.name=again", cwd=tmp_path)
+    drawn = tmp_path / "reports" / "again" / "fig9.png"
+    assert drawn.read_bytes() == (tmp_path / "fig9.png").read_bytes()
+    # without either trace, no fig9, and nothing is pretrained
+    for trace in store.glob("fig9/*.npz"):
         trace.unlink()
     third = ffrepro("stage=report", "report.name=again", cwd=tmp_path)  # rebuilt in place
     assert "fig9 left out" in third.stdout

@@ -13,7 +13,16 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 import ffrepro.store as store_module
-from ffrepro.store import DTYPES, Store, main, narrowest, read_npz, write_npz
+from ffrepro.store import (
+    DTYPES,
+    PRETRAIN,
+    Q_TABLES,
+    Store,
+    main,
+    narrowest,
+    read_npz,
+    write_npz,
+)
 
 
 @pytest.mark.parametrize("values, dtype, narrow", [
@@ -146,3 +155,40 @@ def test_bad_input_one_line(tmp_path):
     date = run("--store", str(tmp_path), "gc", "--older-than", "soon")
     assert date.returncode == 2 and "not a date (YYYY-MM-DD[THH:MM]): 'soon'" in date.stderr
     assert "du" in run("--help").stdout and "verify" in run("--help").stdout
+
+
+@pytest.fixture
+def q_tables(tmp_path):
+    """A store with a pretraining and its Q-tables apart ('new'), and one written before, its
+    Q-tables inside ('old'): 400 kB of incompressible float64 each, 80 kB of the rest each."""
+    store = Store(tmp_path / "store")
+    rng = np.random.default_rng(0)
+    rest = {"visits": rng.random(10_000)}
+    store.save(PRETRAIN, "new", rest, {})
+    store.save(Q_TABLES, "new", {"q": rng.random(50_000)}, {})
+    store.save(PRETRAIN, "old", rest | {"q": rng.random(50_000)}, {})
+    return store, rest
+
+
+def test_du_counts_the_q_tables_as_their_own_kind_also_inside_old_entries(q_tables, capsys):
+    store, _ = q_tables
+    main(["--store", str(store.root), "du"])
+    lines = {tuple(line.split()[:2]): line for line in capsys.readouterr().out.splitlines()}
+    assert lines["kind", Q_TABLES].split()[2] == "0.8"  # 2 x 400 kB
+    assert lines["kind", PRETRAIN].split()[2] == "0.2"  # 2 x 80 kB
+
+
+def test_gc_q_tables_says_what_it_frees_then_frees_it(q_tables, capsys):
+    store, rest = q_tables
+    before = {p: p.read_bytes() for p in store.root.rglob("*.npz")}
+    assert main(["--store", str(store.root), "gc", "--q-tables", "--dry-run"]) == 0
+    assert "the Q-tables of 2 pretrainings; would free 0.8 MB" in capsys.readouterr().out
+    assert {p: p.read_bytes() for p in store.root.rglob("*.npz")} == before  # nothing removed
+    assert main(["--store", str(store.root), "gc", "--q-tables"]) == 0
+    assert "frees 0.8 MB" in capsys.readouterr().out
+    assert not list(store.root.glob(f"{Q_TABLES}/*"))
+    for key in ("new", "old"):  # the rest as it was; the old entry without its q, checksummed
+        back = store.load(PRETRAIN, key)
+        assert set(back) == {"visits"} and np.array_equal(back["visits"], rest["visits"])
+    main(["--store", str(store.root), "gc", "--q-tables"])
+    assert "the Q-tables of 0 pretrainings; frees 0.0 MB" in capsys.readouterr().out
