@@ -693,6 +693,30 @@ def test_mlflows_copy_on_a_full_artifact_store_is_one_line_and_fails_the_run(tmp
         assert [p for p in store.rglob("*") if p.is_file()] == []  # nothing half-copied
 
 
+def test_the_sweeps_table_on_a_full_artifact_store_is_one_line(tmp_path):
+    """MLflow's table of Table 2 (``log_table``, once a sweep) on a full artifact store."""
+    from ffrepro.store import CannotWrite
+
+    cell = records.Interval(value=0.1, low=0.05, high=0.2)
+    results = records.SweepResults(
+        table2=[records.Table2Row(variant="q", label="Q", wo_cl=cell, w_cl=cell, ratio=cell)],
+        verdicts={}, note="",
+    )  # fmt: skip
+    with small_filesystem(tmp_path / "ml" / "artifacts", "size=64k") as store:
+        experiment_id = runs.setup(OmegaConf.create({"root": str(tmp_path / "ml"),
+                                                         "experiment": "full"}))  # fmt: skip
+        run_id = runs.start_sweep(experiment_id, "sweep", {}, {})
+        with contextlib.suppress(OSError), open(store / "filler", "wb", buffering=0) as filler:
+            while True:  # (every block of the tmpfs taken)
+                filler.write(b"x" * 4096)
+        with pytest.raises(CannotWrite) as err:
+            runs.log_sweep(run_id, results)
+        assert str(err.value).startswith(f"{store / run_id / 'artifacts' / records.TABLE}: "
+                                         "cannot write it (No space left on device; ")
+        assert "\n" not in str(err.value)
+        runs.end_run(run_id, runs.FAILED)
+
+
 # --- 5. a damaged or empty MLflow database ---
 
 

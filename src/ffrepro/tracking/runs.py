@@ -26,6 +26,7 @@ import time
 import urllib.error
 import urllib.parse
 import urllib.request
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -151,7 +152,8 @@ def log_sweep(run_id: str, results: SweepResults) -> None:
     client = mlflow_client()
     if results.table2 and TABLE not in {a.path for a in client.list_artifacts(run_id)}:
         # (log_table appends to a table already there: a rebuilt report keeps the first one)
-        client.log_table(run_id, data=table2_columns(results.table2), artifact_file=TABLE)
+        with _artifact_written(client, run_id, TABLE, "the sweep's Table 2"):
+            client.log_table(run_id, data=table2_columns(results.table2), artifact_file=TABLE)
 
 
 def start_sweep(experiment_id: str, name: str, tags: dict[str, str], params: dict[str, str]):
@@ -304,16 +306,22 @@ def log(run_id: str, logged: Logged) -> None:
 
 
 def _copy(client: MlflowClient, run_id: str, path: Path, folder: str | None) -> None:
-    """MLflow's copy of ``path`` into the run's artifacts; an ``OSError`` (a full disk) is
-    :class:`~ffrepro.store.CannotWrite` naming where the copy was to go and the file. MLflow
-    writes a temporary file and renames it: no partial copy is left under the file's name."""
-    try:
+    """MLflow's copy of ``path`` into the run's artifacts (:func:`_artifact_written`)."""
+    with _artifact_written(client, run_id, f"{folder + '/' if folder else ''}{path.name}", path):
         client.log_artifact(run_id, str(path), folder)
+
+
+@contextmanager
+def _artifact_written(client: MlflowClient, run_id: str, name: str, what) -> Iterator[None]:
+    """MLflow writing the artifact ``name`` (from ``what``); an ``OSError`` (a full disk) is
+    :class:`~ffrepro.store.CannotWrite` naming where it was to go and what. MLflow writes a
+    temporary file and renames it: no partial copy is left under the artifact's name."""
+    try:
+        yield
     except OSError as err:
         root = _local_artifacts(client, run_id) or client.get_run(run_id).info.artifact_uri
-        where = f"{root}/{folder + '/' if folder else ''}{path.name}"
-        why = f"{err.strerror or err}; MLflow's copy of {path}"
-        raise CannotWrite(err.errno, why, where) from None
+        why = f"{err.strerror or err}; MLflow's copy of {what}"
+        raise CannotWrite(err.errno, why, f"{root}/{name}") from None
 
 
 def _local_artifacts(client: MlflowClient, run_id: str) -> Path | None:
