@@ -68,7 +68,9 @@ NAMES = st.lists(
     st.one_of(st.sampled_from(["..", ".", "", "/", "~", "a", "\x00", "\n", "\x7f"]),
               st.text(string.printable.replace("$", ""), max_size=4)),
     max_size=6,
-).map("".join)  # fmt: skip  (no "$": "${" is an interpolation, which OmegaConf resolves first)
+).map("".join).filter(lambda name: name != "???")  # fmt: skip
+# (no "$" and not "???": OmegaConf reads "${" as an interpolation and "???" as a missing value,
+# before any path is made)
 
 
 @settings(max_examples=300, deadline=None)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import sys
+import traceback
 from pathlib import Path
 
 # MLflow's telemetry stays off, in this process and the launchers' (set before mlflow is imported).
@@ -107,26 +108,27 @@ def main() -> None:
 
     full = os.environ.setdefault("HYDRA_FULL_ERROR", "0") == "1"  # (Hydra raises them here)
     os.environ["HYDRA_FULL_ERROR"] = "1"
-    try:
-        with interrupts.stop_on_signals():
-            try:
-                _job()
-            except BaseException as err:
-                if not isinstance(err, KeyboardInterrupt):  # (an interrupt's runs end KILLED)
-                    runs.fail_left_open()
+    with interrupts.stop_on_signals():
+        try:
+            _job()
+        except KeyboardInterrupt:  # (an interrupt's runs end KILLED)
+            raise
+        except SystemExit:
+            runs.fail_left_open()
+            raise
+        except Exception as err:
+            if full:
+                runs.fail_left_open()
                 raise
-            runs.fail_left_open()  # (a callback's error, which Hydra turns into a warning)
-    except HydraException as err:
-        if full:
-            raise
-        print(f"ffrepro: {_one_line(err)}", file=sys.stderr)
-        sys.exit(1)
-    except OSError as err:
-        if full or err.filename is None:
-            raise
-        print(f"ffrepro: {err.filename}: {err.strerror or err}", file=sys.stderr)
-        sys.exit(1)
-
+            if isinstance(err, HydraException):
+                print(f"ffrepro: {_one_line(err)}", file=sys.stderr)
+            elif isinstance(err, OSError) and err.filename is not None:
+                print(f"ffrepro: {err.filename}: {err.strerror or err}", file=sys.stderr)
+            else:  # a bug keeps its traceback, above the line that ends its runs
+                traceback.print_exc()
+            runs.fail_left_open()
+            sys.exit(1)
+        runs.fail_left_open()  # (a callback's error, which Hydra turns into a warning)
 
 if __name__ == "__main__":
     main()
