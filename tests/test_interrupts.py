@@ -1,7 +1,6 @@
 """Interrupts (:mod:`ffrepro.tracking.interrupts`): SIGINT and SIGTERM end the open runs KILLED,
 print one line and exit with 128 + the signal."""
 
-import os
 import signal
 
 import pytest
@@ -23,8 +22,9 @@ def test_a_signal_ends_the_open_runs_killed_and_exits_with_128_plus_it(sig, clea
     interrupts.closed("run-b")  # ended normally before the signal: not touched
     before = signal.getsignal(sig)
     with pytest.raises(SystemExit) as stop, interrupts.stop_on_signals():
-        os.kill(os.getpid(), sig)
-        signal.pause()  # (the handler raises before this returns)
+        # to this thread (a process-wide kill may go to another thread, as pytest-xdist's, and a
+        # pause() here would then wait for ever); the handler raises as raise_signal returns
+        signal.raise_signal(sig)
     assert stop.value.code == 128 + sig
     assert ended == [("run-a", "KILLED")] and interrupts._OPEN == {}
     line = f"ffrepro: stopped by {signal.Signals(sig).name}; MLflow run run-a ended KILLED\n"
