@@ -238,7 +238,11 @@ def _runtime_lane(next_state, reward, flags, moved, tabs, slips, prm, rt, ep, la
     version = rt.ff_version[lane]
     visit_buffer, visit_counts = borrow(rt.visit_buffer[lane]), borrow(rt.visit_counts[lane])
     v_fill, v_head, looping = rt.visit_fill[lane], rt.visit_head[lane], rt.visit_looping[lane]
-    base_epsilon, explore_check = prm.runtime_epsilon, prm.explore_check
+    # adaptive exploration's epsilon replaces the runtime epsilon (Algorithm 2: "else epsilon =
+    # 0"); the other variants' epsilon stays 0, so the rate is max(epsilon, base_epsilon)
+    base_epsilon = 0.0 if adaptive else prm.runtime_epsilon
+    unchecked_exploration = prm.explore_check == ae.CHECK_NONE  # exploration.checked_by
+    shield_only_exploration = prm.explore_check == ae.CHECK_SHIELD
     episode_buffer = not prm.runtime_buffer
     timer = prm.retrain_timer
     trace, n_traced = borrow(rt.trace[lane]), rt.trace_fill[lane]
@@ -248,18 +252,16 @@ def _runtime_lane(next_state, reward, flags, moved, tabs, slips, prm, rt, ep, la
     paused = 0
     while e < n_episodes:
         d_row, d_col = widths[0], widths[1]
-        # propose, check, execute (§3.4, §5, Fig. 1); adaptive exploration's epsilon replaces the
-        # runtime epsilon (Algorithm 2: "else epsilon = 0")
-        proposal, explored = propose_explored(q, s, epsilon if adaptive else base_epsilon, rng, 0)
+        # propose, check, execute (§3.4, §5, Fig. 1); a random proposal skips the Fear Field with
+        # exploration.checked_by=shield, both checks with none
+        proposal, explored = propose_explored(q, s, max(epsilon, base_epsilon), rng, 0)
         shield_ok = shield_mask[s] if shield else ALL_ACTIONS
         ff_ok = (
-            ALL_ACTIONS if d_row == 0 and d_col == 0
+            ALL_ACTIONS if (d_row == 0 and d_col == 0) or (explored and shield_only_exploration)
             else ff_mask[s] if ff_stamp[s] == version
             else _ff_compute(tabs, cells, widths, ff_mask, ff_stamp, version, s)
         )  # fmt: skip
-        unchecked = explored and explore_check == ae.CHECK_NONE  # exploration.checked_by
-        if explored and explore_check == ae.CHECK_SHIELD:
-            ff_ok = ALL_ACTIONS  # the random proposal skips the Fear Field
+        unchecked = explored and unchecked_exploration
         if unchecked:
             a, blocked_by, infeasible = proposal, 0, False
         else:

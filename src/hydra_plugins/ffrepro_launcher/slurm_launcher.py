@@ -9,15 +9,46 @@ submitit's time-limit signal (SIGUSR2, ``signal_delay_s`` before the limit), and
 could not end (SIGKILL) is marked KILLED here. The sweep's parent run fails at once, the other
 jobs go on, and the sweep then exits with 1 and builds no report. (Submitit's own launcher raises
 at the first such job, with a traceback, and leaves the parent run RUNNING.)
+
+Submitit notices a job's result at once, but a job SLURM ended only when it next asks SLURM
+(``sacct``), at intervals of half the job's age, then waits 15 s more for a result; here SLURM is
+asked every :data:`POLL_S` seconds while a job has no result, and a job SLURM ended gets
+:data:`GRACE_S` seconds for its result to appear (a shared filesystem's delay).
 """
 
 from __future__ import annotations
 
+import itertools
 import sys
+import time
 from collections.abc import Sequence
 
 from hydra.core.utils import JobReturn, JobStatus, filter_overrides
 from hydra_plugins.hydra_submitit_launcher.submitit_launcher import SlurmLauncher as Submitit
+
+#: Seconds between two questions to SLURM (one ``sacct`` for all the sweep's jobs) while the job
+#: waited for has no result.
+POLL_S = 10
+#: Seconds a job that SLURM ended (cancelled, timed out, its node lost) has for its result to
+#: appear before it counts as ended without one.
+GRACE_S = 3
+#: SLURM's states of a job that ran to its own end: its result is waited for as submitit does.
+RAN_TO_ITS_END = ("COMPLETED", "FAILED")
+
+
+def wait(job) -> bool:
+    """Wait until the job has its result or SLURM says it ended; False when SLURM ended it
+    (not :data:`RAN_TO_ITS_END`) and no result appeared within :data:`GRACE_S` seconds."""
+    for second in itertools.count(1):
+        if job.done(force_check=second % POLL_S == 0):
+            break
+        time.sleep(1)
+    if job.state.split()[0] in RAN_TO_ITS_END:
+        return True
+    ends = time.monotonic() + GRACE_S
+    while not job.paths.result_pickle.exists() and time.monotonic() < ends:
+        time.sleep(0.5)
+    return job.paths.result_pickle.exists()
 
 
 class SlurmLauncher(Submitit):
@@ -53,6 +84,8 @@ class SlurmLauncher(Submitit):
         from submitit.core.utils import UncompletedJobError
 
         try:
+            if not wait(job):
+                raise UncompletedJobError(job.state)
             result = job.results()[0]
         except UncompletedJobError:  # no result: SLURM ended the job
             how = f"SLURM job {job.job_id} ended {job.state}"
