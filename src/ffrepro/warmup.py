@@ -51,6 +51,7 @@ def compile_part(part: str) -> None:
     from ffrepro.agents.variants import variants_from_config
     from ffrepro.drivers.pretraining import Pretrained, PretrainSettings, fit_given_models, pretrain
     from ffrepro.drivers.runtime import adapt
+    from ffrepro.envs.geometry import fear_field_set
     from ffrepro.envs.maps import load_map
     from ffrepro.envs.world import build_world
     from ffrepro.kernels.agent import Params
@@ -72,6 +73,7 @@ def compile_part(part: str) -> None:
     slips = np.repeat([0, 3], 5)
     adapt(world, pretrained, variants, slips, prm, cfg.model, cfg.exploration.k_b, seeds,
           trace=True)  # fmt: skip
+    fear_field_set(world.holes, 1, 1)  # (Fig. 4's S_FF, in the report)
 
 
 def main(argv: list[str] | None = None) -> None:
