@@ -1,5 +1,7 @@
 import dataclasses
+import fcntl
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -19,7 +21,6 @@ from ffrepro.report.jobs import JobData
 os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")  # as the CLI sets it (ffrepro.__main__)
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
-CLUSTER_TESTS = Path(__file__).resolve().parent / "cluster"
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +61,7 @@ def mlflow_server(tmp_path_factory):
 
 @dataclasses.dataclass(frozen=True)
 class Ran:
-    """A sweep run once for the session: its working folder (the MLflow and result stores are
+    """A sweep run once for the whole run: its working folder (the MLflow and result stores are
     there), what it printed, its report's folder."""
 
     folder: Path
@@ -68,36 +69,45 @@ class Ran:
     report: Path
 
 
+def _shared_folder(tmp_path_factory, name: str, make) -> tuple[Path, str]:
+    """The folder ``name`` that ``make(folder)`` fills once for the whole run, and what ``make``
+    returned. Under pytest-xdist (``-n 2``, as CI runs the suite) each worker has a session of its
+    own: the first worker that asks makes it, under a lock in their common temporary folder, and
+    the other waits for it, then reads it (pytest-xdist's pattern for a session fixture; its
+    ``xdist_group`` marks, which would pin every test that reads it to one worker, have no effect
+    with pytest 9.2)."""
+    root = tmp_path_factory.getbasetemp()
+    if "PYTEST_XDIST_WORKER" in os.environ:
+        root = root.parent
+    folder, made = root / name, root / f"{name}.made"
+    with open(root / f"{name}.lock", "a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # (released as the file closes)
+        if not made.exists():
+            shutil.rmtree(folder, ignore_errors=True)
+            folder.mkdir()
+            made.write_text(make(folder))
+    return folder, made.read_text()
+
+
 def _ran_once(tmp_path_factory, name: str, *args: str) -> Ran:
     from test_pipeline import ffrepro  # the CLI in a subprocess
 
-    folder = tmp_path_factory.mktemp(name)
-    out = ffrepro("-m", *args, cwd=folder)
+    folder, stdout = _shared_folder(
+        tmp_path_factory, name, lambda folder: ffrepro("-m", *args, cwd=folder).stdout
+    )
     (report,) = (folder / "reports").iterdir()
-    return Ran(folder, out.stdout, report)
+    return Ran(folder, stdout, report)
 
 
-# Sweeps that several tests check, each a different part of what it left: run once a session.
-# A test that changes a file in one changes none that another test reads.
+# Sweeps that several tests check, each a different part of what it left: run once a run (by
+# either xdist worker). A test that changes a file in one changes none that another test reads.
 
 
-#: Under pytest-xdist (``-n 2 --dist loadgroup``, as CI runs the suite) the tests that share a
-#: fixture's sweep run in one worker, the fixture's group; the cluster tests (one SLURM node)
-#: with the sweeps they compare with.
-XDIST_GROUPS = {"smoke_sweep": "sweeps", "robustness_smoke_study": "sweeps",
-                "basic_launcher_sweep": "launchers"}  # fmt: skip
-
-
-def pytest_collection_modifyitems(config, items):
-    if not config.pluginmanager.hasplugin("xdist"):
-        return
-    for item in items:
-        groups = {XDIST_GROUPS[name] for name in item.fixturenames if name in XDIST_GROUPS}
-        if item.path.is_relative_to(CLUSTER_TESTS):
-            groups.add("sweeps")
-        if groups:
-            (group,) = groups
-            item.add_marker(pytest.mark.xdist_group(group))
+@pytest.fixture(scope="session")
+def shared_folder(tmp_path_factory):
+    """``shared_folder(name, make)``: the folder ``name`` that ``make(folder)`` fills once for the
+    whole run, by either xdist worker, and what ``make`` returned."""
+    return lambda name, make: _shared_folder(tmp_path_factory, name, make)
 
 
 @pytest.fixture(scope="session")

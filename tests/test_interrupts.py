@@ -14,8 +14,20 @@ def clean_state():
     interrupts._OPEN.clear(), interrupts._KILLED.clear(), interrupts._PENDING.clear()
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_a_signal_ends_the_open_runs_killed_and_exits_with_128_plus_it(sig, clean_state, capsys):
+@pytest.fixture
+def taken(request):
+    """The signal as a terminal's program takes it: a shell's background job (the suite run with
+    ``&``, and its pytest-xdist workers) starts with SIGINT ignored, which ffrepro keeps so."""
+    sig = request.param
+    if signal.getsignal(sig) == signal.SIG_IGN:
+        ignored = signal.signal(sig, signal.default_int_handler)
+        request.addfinalizer(lambda: signal.signal(sig, ignored))
+    return sig
+
+
+@pytest.mark.parametrize("taken", [signal.SIGINT, signal.SIGTERM], indirect=True)
+def test_a_signal_ends_the_open_runs_killed_and_exits_with_128_plus_it(taken, clean_state, capsys):
+    sig = taken
     ended = []
     interrupts.opened("run-a", lambda status: ended.append(("run-a", status)))
     interrupts.opened("run-b", lambda status: ended.append(("run-b", status)))

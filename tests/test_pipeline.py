@@ -263,12 +263,12 @@ def test_a_job_that_stops_fails_its_sweep_and_latest_skips_that_sweep(tmp_path):
 LAUNCHED = [*TINY, "seed=0,1"]  # the sweep each launcher runs
 
 
-@pytest.fixture(scope="module")
-def basic_launcher_sweep(tmp_path_factory) -> Path:
+@pytest.fixture(scope="session")
+def basic_launcher_sweep(shared_folder) -> Path:
     """The folder (and store) where :data:`LAUNCHED` ran under the basic launcher."""
-    basic = tmp_path_factory.mktemp("basic")
-    ffrepro("-m", *LAUNCHED, "hydra/launcher=basic", cwd=basic)
-    return basic
+    return shared_folder(
+        "basic", lambda folder: ffrepro("-m", *LAUNCHED, "hydra/launcher=basic", cwd=folder).stdout
+    )[0]
 
 
 @pytest.mark.slow

@@ -306,7 +306,7 @@ def pretrain_lane(holes, cells, prm, n_episodes, num_envs, q_init, curriculum_st
         epsilon[e] = max(0.0, epsilon0 - decay * e)  # Table 3's linear decay
         instances[i] = [s0 // width, s0 % width, 0, e]
 
-    for i in range(num_envs):
+    for i in range(min(num_envs, n_episodes)):  # (fewer episodes than instances: the rest idle)
         start(i)
     while any(inst is not None for inst in instances):
         pending = []

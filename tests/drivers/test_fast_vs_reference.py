@@ -43,12 +43,13 @@ NEXT_STATE = "shield.check=next_state"
 @pytest.mark.parametrize(
     "curriculum, map_seed, switches",
     [("on", 1, []), ("off", 2, []), ("off", 3, []), ("on", 1, [AVERAGED, NEXT_STATE]),
-     ("off", 3, [AVERAGED, "model.keep_cut_short=true"])],
+     ("off", 3, [AVERAGED, "model.keep_cut_short=true"]),
+     ("off", 2, ["curriculum.episodes=2"])],  # fewer episodes than instances (3): one idles
 )
 def test_pretraining_matches_reference(make_cfg, curriculum, map_seed, switches):
-    overrides = [f"curriculum={curriculum}", *SMALL, *switches]
+    overrides = [f"curriculum={curriculum}", *SMALL]
     overrides += CL_SMALL if curriculum == "on" else ["curriculum.episodes=60"]
-    cfg = make_cfg(*overrides)
+    cfg = make_cfg(*overrides, *switches)
     world = build_world(generate(9, 0.15, map_seed))
     settings = PretrainSettings.from_config(cfg.curriculum, cfg.model, cfg.qlearning)
     prm = Params.from_config(cfg)
@@ -57,6 +58,7 @@ def test_pretraining_matches_reference(make_cfg, curriculum, map_seed, switches)
     fast = pretrain(world, settings, prm, cfg.model, seeds, on_chunk=done.append, chunk_steps=17)
     assert len(done) > 1 and done == sorted(done)  # 17 steps a call: many calls, never back
     assert 0 <= done[0] and done[-1] <= 2 * settings.episodes  # episodes ended, of both tests
+    assert fast.steps.shape == (2, settings.episodes) and (fast.steps > 0).all()  # each one ran
     if AVERAGED in switches:  # some updates collided
         summed = pretrain(world, settings, prm._replace(averaged_updates=False), cfg.model, seeds)
         assert not np.array_equal(summed.q, fast.q)

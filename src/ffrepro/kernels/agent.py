@@ -485,12 +485,12 @@ def _pretrain_lane(next_state, reward, flags, shaping_before, shaping_after, prm
     )
     rng = inst.rng
     next_episode = pt.next_episode[lane]
-    if next_episode == 0:
-        for i in range(n_envs):
+    if next_episode == 0:  # (fewer episodes than instances: the others stay idle)
+        for i in range(min(n_envs, n_episodes)):
             _start_episode(
                 inst, i, i, visits, task_offsets, task_cells, n_e, epsilon0, decay, epsilon
             )
-        next_episode = n_envs
+        next_episode = min(n_envs, n_episodes)
     for _ in range(budget):
         n_pending = 0
         active = 0
