@@ -1,4 +1,8 @@
-"""The benchmark's statistic: repeated runs of the same work, best call by call."""
+"""The benchmark's statistic: repeated runs of the same work, best call by call; the A/B
+script's arguments."""
+
+import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -64,3 +68,18 @@ def test_the_machine_scale_is_gymnasiums_rate_over_the_reference_rate():
     out = bench_env(build_world(load_map("lake12")), lanes=2, steps=50, gym_steps=300)
     # 150,000 steps/s is scale 1: a time of t seconds here is t * scale seconds at that rate
     assert out["machine_scale_to_150k"] * 150_000 == pytest.approx(out["env_gymnasium_steps_per_s"])
+
+
+@pytest.mark.parametrize("args, says", [
+    ([], "usage: bash pipelines/bench-ab.sh <commit> [rounds]"),
+    (["HEAD", "0"], "rounds=0: a positive integer"),
+    (["HEAD", "two"], "rounds=two: a positive integer"),
+])  # fmt: skip
+def test_the_ab_script_refuses_bad_arguments_before_it_makes_a_worktree(args, says):
+    root = Path(__file__).resolve().parents[1]
+    worktrees = ["git", "-C", str(root), "worktree", "list"]
+    before = subprocess.run(worktrees, capture_output=True, text=True).stdout
+    out = subprocess.run(["bash", str(root / "pipelines" / "bench-ab.sh"), *args],
+                         capture_output=True, text=True)  # fmt: skip
+    assert out.returncode == 2 and out.stderr.count("\n") == 1 and says in out.stderr
+    assert subprocess.run(worktrees, capture_output=True, text=True).stdout == before
