@@ -93,17 +93,16 @@ def update_widths(last_seen, widths, t, err_row, err_col, lambda_bar, safety_fac
         w = w_row if j == 0 else w_col
         record_width(last_seen, j, t, w)
         current = widths[j]
-        if rule == WINDOW_MAX:
-            if w >= current:
-                new = w  # grows at once; nothing older in the window can be larger
-            elif last_seen[j, current] > t - window:
-                new = current  # still seen within the window
-            else:
-                new = effective_width(last_seen, j, t, window, current - 1)
-        elif rule == CURRENT or w > 0:  # (last_mismatch: a mismatch sets the width)
+        if rule == CURRENT or (rule == LAST_MISMATCH and w > 0):
             new = w
-        else:  # last_mismatch without one: kept until window steps in a row agreed
-            new = current if last_seen[j, current] > t - window else 0
+        elif rule == LAST_MISMATCH:
+            new = current if last_seen[j, current] > t - window else 0  # (window steps agreed)
+        elif w >= current:
+            new = w  # grows at once; nothing older in the window can be larger
+        elif last_seen[j, current] > t - window:
+            new = current  # still seen within the window
+        else:
+            new = effective_width(last_seen, j, t, window, current - 1)
         changed |= new != current
         widths[j] = new
     return changed
