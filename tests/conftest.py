@@ -1,5 +1,6 @@
 import dataclasses
 import fcntl
+import json
 import os
 import shutil
 import signal
@@ -92,11 +93,14 @@ def _shared_folder(tmp_path_factory, name: str, make) -> tuple[Path, str]:
 def _ran_once(tmp_path_factory, name: str, *args: str) -> Ran:
     from test_pipeline import ffrepro  # the CLI in a subprocess
 
-    folder, stdout = _shared_folder(
-        tmp_path_factory, name, lambda folder: ffrepro("-m", *args, cwd=folder).stdout
-    )
-    (report,) = (folder / "reports").iterdir()
-    return Ran(folder, stdout, report)
+    def run(folder: Path) -> str:  # what it printed, and its report (before a test adds others)
+        out = ffrepro("-m", *args, cwd=folder)
+        (report,) = (folder / "reports").iterdir()
+        return json.dumps({"stdout": out.stdout, "report": report.name})
+
+    folder, made = _shared_folder(tmp_path_factory, name, run)
+    ran = json.loads(made)
+    return Ran(folder, ran["stdout"], folder / "reports" / ran["report"])
 
 
 # Sweeps that several tests check, each a different part of what it left: run once a run (by
