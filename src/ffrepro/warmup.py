@@ -34,7 +34,7 @@ def cold(part: str | None = None) -> bool:
     version's cache folder is full."""
     from ffrepro.kernels import agent
 
-    last = {"pretraining": agent.greedy_rollouts, "runtime": agent.runtime_steps}
+    last = {"pretraining": agent.greedy_rollouts, "runtime": agent.runtime_steps_defaults}
     parts = [part] if part else PARTS
     try:
         return not all(last[p]._cache._cache_file._load_index() for p in parts)

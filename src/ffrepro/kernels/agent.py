@@ -196,188 +196,241 @@ def _ff_compute(tabs, cells, widths, ff_mask, ff_stamp, version, s):
     return ff_mask[s]
 
 
-@nb.njit(cache=True, parallel=True)
+#: The switches that the runtime loop reads (docs/deviations.md). At their defaults (the method's
+#: readings, no runtime epsilon) :func:`runtime_steps` runs a loop compiled with them as constants.
+LOOP_SWITCHES = ("runtime_epsilon", "explore_check", "width_rule", "runtime_buffer",
+                 "retrain_timer", "keep_cut_short")  # fmt: skip
+
+
+def _compile_runtime_lane(switched: bool):
+    """The loop of one runtime lane, for any readings of :data:`LOOP_SWITCHES` (``switched``) or
+    for their defaults only. Numba takes ``switched`` as a constant and drops the branch not taken,
+    so the default loop carries none of the switches' code: with it, the runtime loops measured
+    4-9% slower (issue 20's A/B, docs/speed.md)."""
+
+    @nb.njit(cache=True)
+    def _runtime_lane(next_state, reward, flags, moved, tabs, slips, prm, rt, ep, lane):
+        """One lane of :func:`runtime_steps`; returns 1 if it is paused for retraining.
+
+        While it runs, the lane keeps its scalars in locals, works on copies of its small arrays (a
+        few bytes each, they share cache lines with other lanes') and on borrowed views of its large
+        ones (:mod:`ffrepro.kernels.borrow`); it writes them back when it stops. The Fear Field
+        look-up is written out in line at its three uses: the same lines as an ``inline="always"``
+        helper (which calls ``_ff_compute``) measured every variant 2x slower.
+        """
+        if rt.due[lane]:
+            return 1
+        n_episodes = slips.shape[0]
+        n_samples = rt.sample_u.shape[1]
+        q, cells = borrow(rt.q[lane]), borrow(rt.cells[lane])
+        shield_mask, ff_mask = borrow(rt.shield_mask[lane]), borrow(rt.ff_mask[lane])
+        ff_stamp, widths_seen = borrow(rt.ff_stamp[lane]), borrow(rt.widths_seen[lane])
+        sample_u, sample_d = borrow(rt.sample_u[lane]), borrow(rt.sample_d[lane])
+        own_rng, own_widths = rt.rng[lane : lane + 1].copy(), rt.widths[lane].copy()
+        rng, widths = borrow(own_rng), borrow(own_widths)  # the write-back keeps the copies alive
+        shield, ff, adaptive = rt.use_shield[lane], rt.use_ff[lane], rt.use_adaptive[lane]
+        aware = shield and prm.shield_aware
+        s, t_episode = rt.pos[lane], rt.t_episode[lane]
+        e, t_robot = rt.episode[lane], rt.t_robot[lane]
+        epsilon, armed, since = rt.epsilon[lane], rt.armed[lane], rt.since_mismatch[lane]
+        head, fill = rt.sample_head[lane], rt.sample_fill[lane]
+        version = rt.ff_version[lane]
+        visit_buffer, visit_counts = borrow(rt.visit_buffer[lane]), borrow(rt.visit_counts[lane])
+        v_fill, v_head, looping = rt.visit_fill[lane], rt.visit_head[lane], rt.visit_looping[lane]
+        if switched:  # the readings of LOOP_SWITCHES, as prm sets them (docs/deviations.md)
+            # adaptive exploration's epsilon replaces the runtime epsilon (Algorithm 2: "else
+            # epsilon = 0"); the other variants' epsilon stays 0, so the rate is max(epsilon, base)
+            base_epsilon = 0.0 if adaptive else prm.runtime_epsilon
+            unchecked_exploration = prm.explore_check == ae.CHECK_NONE  # exploration.checked_by
+            shield_only_exploration = prm.explore_check == ae.CHECK_SHIELD
+            episode_buffer, timer = not prm.runtime_buffer, prm.retrain_timer
+            keep_cut_short, width_rule = prm.keep_cut_short, prm.width_rule
+        else:  # their defaults, as constants: the branches they switch off compile away
+            base_epsilon, unchecked_exploration, shield_only_exploration = 0.0, False, False
+            episode_buffer, timer, keep_cut_short, width_rule = True, False, False, 0
+        trace, n_traced = borrow(rt.trace[lane]), rt.trace_fill[lane]
+        record = trace.shape[0] > 0  # (a recording hook: one test per step when off)
+        total, n_steps, n_shield, n_ff, n_infeasible, w_row, w_col = 0.0, 0, 0, 0, 0, 0, 0
+        n_explore = 0
+        paused = 0
+        while e < n_episodes:
+            d_row, d_col = widths[0], widths[1]
+            # propose, check, execute (§3.4, §5, Fig. 1); a random proposal skips the Fear Field
+            # with exploration.checked_by=shield, both checks with none
+            proposal, explored = propose_explored(q, s, max(epsilon, base_epsilon), rng, 0)
+            shield_ok = shield_mask[s] if shield else ALL_ACTIONS
+            ff_ok = (
+                ALL_ACTIONS if (d_row == 0 and d_col == 0) or (explored and shield_only_exploration)
+                else ff_mask[s] if ff_stamp[s] == version
+                else _ff_compute(tabs, cells, widths, ff_mask, ff_stamp, version, s)
+            )  # fmt: skip
+            unchecked = explored and unchecked_exploration
+            if unchecked:
+                a, blocked_by, infeasible = proposal, 0, False
+            else:
+                a, blocked_by, infeasible = choose(q, s, proposal, shield_ok, ff_ok, rng, 0)
+            if record:
+                trace[n_traced, 0], trace[n_traced, 1], trace[n_traced, 2] = e, s, proposal
+                trace[n_traced, 3], trace[n_traced, 4] = a, blocked_by
+                trace[n_traced, 5], trace[n_traced, 6] = d_row, d_col
+                n_traced += 1
+            m = cells_to_move(rng, 0, slips[e], prm.slip_prob)
+            s2, r, f = next_state[m - 1, s, a], reward[m - 1, s, a], flags[m - 1, s, a]
+            terminated = (f & (FLAG_HOLE | FLAG_GOAL)) != 0
+            # model check, Fear Field widths, samples (Algorithm 1)
+            if shield:
+                # both cells lie on the action's ray from s: the error is along its axis only
+                err = abs(min(cells[a], tabs.room_ahead[s, a]) - moved[m - 1, s, a])
+                vertical = a == 1 or a == 3
+                err_row, err_col = (err, 0) if vertical else (0, err)
+                if ff and (err_row or err_col or d_row or d_col) and update_widths(
+                    widths_seen, widths, t_robot, err_row, err_col,
+                    prm.lambda_bar, prm.safety_factor, prm.window, width_rule,
+                ):  # fmt: skip
+                    version += 1
+                mismatch = err_row > prm.lambda_bar or err_col > prm.lambda_bar
+                if timer:  # Algorithm 1, line 6: due on a mismatch n_dataset steps after the last
+                    armed, since = mismatch, since + 1
+                elif not armed and mismatch:
+                    armed, since = True, 0
+                if not f or keep_cut_short:  # a cut-short motion shows no dynamics (method §3)
+                    sample_u[head, 0] = ACTION_DELTAS[a, 0]
+                    sample_u[head, 1] = ACTION_DELTAS[a, 1]
+                    sample_d[head, 0] = moved[m - 1, s, a] * ACTION_DELTAS[a, 0]  # along a's ray
+                    sample_d[head, 1] = moved[m - 1, s, a] * ACTION_DELTAS[a, 1]
+                    head = head + 1 if head + 1 < n_samples else 0
+                    fill = min(fill + 1, n_samples)
+                    since += armed and not timer
+            # Q-learning: the real transition and the feedback of a blocked proposal (method §2, §4)
+            if terminated:
+                target = r
+            else:
+                mask2 = ALL_ACTIONS
+                if aware:
+                    ff2 = (
+                        ALL_ACTIONS if widths[0] == 0 and widths[1] == 0
+                        else ff_mask[s2] if ff_stamp[s2] == version
+                        else _ff_compute(tabs, cells, widths, ff_mask, ff_stamp, version, s2)
+                    )  # fmt: skip
+                    mask2 = allowed_mask(shield_mask[s2], ff2)
+                target = td_target(r, prm.gamma, max_over(q, s2, mask2), False)
+            if blocked_by:
+                mask1 = ALL_ACTIONS
+                if aware:
+                    ff1 = (
+                        ALL_ACTIONS if widths[0] == 0 and widths[1] == 0
+                        else ff_mask[s] if ff_stamp[s] == version
+                        else _ff_compute(tabs, cells, widths, ff_mask, ff_stamp, version, s)
+                    )  # fmt: skip
+                    mask1 = allowed_mask(shield_mask[s], ff1)
+                fb = prm.feedback_shield if blocked_by == 1 else prm.feedback_fear_field
+                fb_target = td_target(fb, prm.gamma, max_over(q, s, mask1), False)
+                q[s, proposal] += prm.alpha * (fb_target - q[s, proposal])
+            q[s, a] += prm.alpha * (target - q[s, a])
+            # records of the episode so far
+            total += r
+            n_steps += 1
+            n_shield += blocked_by == 1
+            n_ff += blocked_by == 2
+            n_infeasible += infeasible
+            n_explore += explored
+            w_row += d_row
+            w_col += d_col
+            if adaptive:
+                v_fill, v_head, looping = ae.push(
+                    visit_buffer, visit_counts, v_fill, v_head, looping, s2, prm.n_loop
+                )
+                epsilon = ae.adapted_epsilon(looping, prm.epsilon_adapt)
+            t_robot += 1
+            t_episode += 1
+            s = s2
+            due = armed and since >= prm.n_dataset and fill > 0  # (timer: a sample to train on)
+            ended = terminated or t_episode >= prm.max_episode_steps
+            if due or ended:  # flush the episode's records
+                ep.reward[lane, e] += total
+                ep.steps[lane, e] += n_steps
+                ep.shield_blocks[lane, e] += n_shield
+                ep.ff_blocks[lane, e] += n_ff
+                ep.infeasible[lane, e] += n_infeasible
+                ep.width_sum[lane, e, 0] += w_row
+                ep.width_sum[lane, e, 1] += w_col
+                ep.explorations[lane, e] += n_explore
+                total, n_steps, n_shield, n_ff, n_infeasible, w_row, w_col = 0.0, 0, 0, 0, 0, 0, 0
+                n_explore = 0
+            if due:
+                ep.retrainings[lane, e] += 1  # in the episode where it falls due
+            if ended:
+                ep.outcome[lane, e] = (GOAL if f & FLAG_GOAL else HOLE) if terminated else TIMEOUT
+                if f & FLAG_HOLE:  # where the unsafe state comes from (agents.attribution)
+                    ep.unsafe_cause[lane, e] = unsafe_cause(
+                        explored, shield and not unchecked, (shield_ok & ff_ok) >> a & 1
+                    )
+                e += 1
+                t_episode, s = 0, 0  # the next episode starts at (0, 0)
+                if episode_buffer:  # exploration.buffer=episode
+                    epsilon = 0.0
+                    v_fill, v_head, looping = ae.clear(visit_buffer, visit_counts, v_fill)
+            if due:
+                paused = 1
+                break
+        rt.pos[lane], rt.t_episode[lane] = s, t_episode
+        rt.episode[lane], rt.t_robot[lane] = e, t_robot
+        rt.epsilon[lane], rt.armed[lane], rt.since_mismatch[lane] = epsilon, armed, since
+        rt.sample_head[lane], rt.sample_fill[lane] = head, fill
+        rt.ff_version[lane], rt.rng[lane], rt.widths[lane] = version, own_rng[0], own_widths
+        rt.visit_fill[lane], rt.visit_head[lane], rt.visit_looping[lane] = v_fill, v_head, looping
+        rt.trace_fill[lane] = n_traced
+        rt.due[lane] = paused == 1
+        return paused
+
+    return _runtime_lane
+
+
+_runtime_lane_defaults = _compile_runtime_lane(switched=False)
+_runtime_lane_switched = _compile_runtime_lane(switched=True)
+
+
+def _compile_runtime_steps(switched: bool):
+    """:func:`runtime_steps` over the lanes of :func:`_compile_runtime_lane` ``(switched)``."""
+
+    @nb.njit(cache=True, parallel=True)
+    def steps(next_state, reward, flags, moved, tabs, slips, prm, rt, ep):
+        n_lanes = rt.q.shape[0]
+        paused = 0
+        for lane in nb.prange(n_lanes):  # callers hand lanes out one at a time (chunksize 1)
+            if switched:  # (a constant: only the lane loop called here is compiled)
+                paused += _runtime_lane_switched(
+                    next_state, reward, flags, moved, tabs, slips, prm, rt, ep, lane
+                )
+            else:
+                paused += _runtime_lane_defaults(
+                    next_state, reward, flags, moved, tabs, slips, prm, rt, ep, lane
+                )
+        return paused
+
+    return steps
+
+
+runtime_steps_defaults = _compile_runtime_steps(switched=False)
+runtime_steps_switched = _compile_runtime_steps(switched=True)
+
+
+def reads_switches(prm: Params) -> bool:
+    """Whether a switch of :data:`LOOP_SWITCHES` is off its default in ``prm``."""
+    return any(getattr(prm, k) != Params._field_defaults[k] for k in LOOP_SWITCHES)
+
+
 def runtime_steps(next_state, reward, flags, moved, tabs, slips, prm, rt, ep):
     """Run every lane through the schedule ``slips`` (one slip level per episode), pausing lanes
     whose model is due for retraining. ``next_state``, ``reward``, ``flags`` and ``moved`` are the
     lake's :class:`~ffrepro.envs.lake.TransitionTables`. Lanes run in parallel threads; each has
     its own RNG, so the results do not depend on the number of threads. Returns the number of lanes
-    paused."""
-    n_lanes = rt.q.shape[0]
-    paused = 0
-    for lane in nb.prange(n_lanes):  # callers hand lanes out one at a time (parallel_chunksize)
-        paused += _runtime_lane(next_state, reward, flags, moved, tabs, slips, prm, rt, ep, lane)
-    return paused
+    paused.
 
-
-@nb.njit(cache=True)
-def _runtime_lane(next_state, reward, flags, moved, tabs, slips, prm, rt, ep, lane):
-    """One lane of :func:`runtime_steps`; returns 1 if it is paused for retraining.
-
-    While it runs, the lane keeps its scalars in locals, works on copies of its small arrays (a
-    few bytes each, they share cache lines with other lanes') and on borrowed views of its large
-    ones (:mod:`ffrepro.kernels.borrow`); it writes them back when it stops. The Fear Field
-    look-up is written out in line at its three uses: the same lines as an ``inline="always"``
-    helper (which calls ``_ff_compute``) measured every variant 2x slower.
-    """
-    if rt.due[lane]:
-        return 1
-    n_episodes = slips.shape[0]
-    n_samples = rt.sample_u.shape[1]
-    q, cells = borrow(rt.q[lane]), borrow(rt.cells[lane])
-    shield_mask, ff_mask = borrow(rt.shield_mask[lane]), borrow(rt.ff_mask[lane])
-    ff_stamp, widths_seen = borrow(rt.ff_stamp[lane]), borrow(rt.widths_seen[lane])
-    sample_u, sample_d = borrow(rt.sample_u[lane]), borrow(rt.sample_d[lane])
-    own_rng, own_widths = rt.rng[lane : lane + 1].copy(), rt.widths[lane].copy()
-    rng, widths = borrow(own_rng), borrow(own_widths)  # the write-back keeps the copies alive
-    shield, ff, adaptive = rt.use_shield[lane], rt.use_ff[lane], rt.use_adaptive[lane]
-    aware = shield and prm.shield_aware
-    s, t_episode, e, t_robot = rt.pos[lane], rt.t_episode[lane], rt.episode[lane], rt.t_robot[lane]
-    epsilon, armed, since = rt.epsilon[lane], rt.armed[lane], rt.since_mismatch[lane]
-    head, fill = rt.sample_head[lane], rt.sample_fill[lane]
-    version = rt.ff_version[lane]
-    visit_buffer, visit_counts = borrow(rt.visit_buffer[lane]), borrow(rt.visit_counts[lane])
-    v_fill, v_head, looping = rt.visit_fill[lane], rt.visit_head[lane], rt.visit_looping[lane]
-    # adaptive exploration's epsilon replaces the runtime epsilon (Algorithm 2: "else epsilon =
-    # 0"); the other variants' epsilon stays 0, so the rate is max(epsilon, base_epsilon)
-    base_epsilon = 0.0 if adaptive else prm.runtime_epsilon
-    unchecked_exploration = prm.explore_check == ae.CHECK_NONE  # exploration.checked_by
-    shield_only_exploration = prm.explore_check == ae.CHECK_SHIELD
-    episode_buffer = not prm.runtime_buffer
-    timer = prm.retrain_timer
-    trace, n_traced = borrow(rt.trace[lane]), rt.trace_fill[lane]
-    record = trace.shape[0] > 0  # (a recording hook: one test per step when off)
-    total, n_steps, n_shield, n_ff, n_infeasible, w_row, w_col = 0.0, 0, 0, 0, 0, 0, 0
-    n_explore = 0
-    paused = 0
-    while e < n_episodes:
-        d_row, d_col = widths[0], widths[1]
-        # propose, check, execute (§3.4, §5, Fig. 1); a random proposal skips the Fear Field with
-        # exploration.checked_by=shield, both checks with none
-        proposal, explored = propose_explored(q, s, max(epsilon, base_epsilon), rng, 0)
-        shield_ok = shield_mask[s] if shield else ALL_ACTIONS
-        ff_ok = (
-            ALL_ACTIONS if (d_row == 0 and d_col == 0) or (explored and shield_only_exploration)
-            else ff_mask[s] if ff_stamp[s] == version
-            else _ff_compute(tabs, cells, widths, ff_mask, ff_stamp, version, s)
-        )  # fmt: skip
-        unchecked = explored and unchecked_exploration
-        if unchecked:
-            a, blocked_by, infeasible = proposal, 0, False
-        else:
-            a, blocked_by, infeasible = choose(q, s, proposal, shield_ok, ff_ok, rng, 0)
-        if record:
-            trace[n_traced, 0], trace[n_traced, 1], trace[n_traced, 2] = e, s, proposal
-            trace[n_traced, 3], trace[n_traced, 4] = a, blocked_by
-            trace[n_traced, 5], trace[n_traced, 6] = d_row, d_col
-            n_traced += 1
-        m = cells_to_move(rng, 0, slips[e], prm.slip_prob)
-        s2, r, f = next_state[m - 1, s, a], reward[m - 1, s, a], flags[m - 1, s, a]
-        terminated = (f & (FLAG_HOLE | FLAG_GOAL)) != 0
-        # model check, Fear Field widths, samples (Algorithm 1)
-        if shield:
-            # both cells lie on the action's ray from s: the error is along its axis only
-            err = abs(min(cells[a], tabs.room_ahead[s, a]) - moved[m - 1, s, a])
-            vertical = a == 1 or a == 3
-            err_row, err_col = (err, 0) if vertical else (0, err)
-            if ff and (err_row or err_col or d_row or d_col) and update_widths(
-                widths_seen, widths, t_robot, err_row, err_col,
-                prm.lambda_bar, prm.safety_factor, prm.window, prm.width_rule,
-            ):  # fmt: skip
-                version += 1
-            mismatch = err_row > prm.lambda_bar or err_col > prm.lambda_bar
-            if timer:  # Algorithm 1, line 6: due on a mismatch n_dataset steps after the last
-                armed, since = mismatch, since + 1
-            elif not armed and mismatch:
-                armed, since = True, 0
-            if not f or prm.keep_cut_short:  # a cut-short motion shows no dynamics (method §3)
-                sample_u[head, 0] = ACTION_DELTAS[a, 0]
-                sample_u[head, 1] = ACTION_DELTAS[a, 1]
-                sample_d[head, 0] = moved[m - 1, s, a] * ACTION_DELTAS[a, 0]  # along a's ray
-                sample_d[head, 1] = moved[m - 1, s, a] * ACTION_DELTAS[a, 1]
-                head = head + 1 if head + 1 < n_samples else 0
-                fill = min(fill + 1, n_samples)
-                since += armed and not timer
-        # Q-learning: the real transition and the feedback of a blocked proposal (method §2, §4)
-        if terminated:
-            target = r
-        else:
-            mask2 = ALL_ACTIONS
-            if aware:
-                ff2 = (
-                    ALL_ACTIONS if widths[0] == 0 and widths[1] == 0
-                    else ff_mask[s2] if ff_stamp[s2] == version
-                    else _ff_compute(tabs, cells, widths, ff_mask, ff_stamp, version, s2)
-                )  # fmt: skip
-                mask2 = allowed_mask(shield_mask[s2], ff2)
-            target = td_target(r, prm.gamma, max_over(q, s2, mask2), False)
-        if blocked_by:
-            mask1 = ALL_ACTIONS
-            if aware:
-                ff1 = (
-                    ALL_ACTIONS if widths[0] == 0 and widths[1] == 0
-                    else ff_mask[s] if ff_stamp[s] == version
-                    else _ff_compute(tabs, cells, widths, ff_mask, ff_stamp, version, s)
-                )  # fmt: skip
-                mask1 = allowed_mask(shield_mask[s], ff1)
-            fb = prm.feedback_shield if blocked_by == 1 else prm.feedback_fear_field
-            fb_target = td_target(fb, prm.gamma, max_over(q, s, mask1), False)
-            q[s, proposal] += prm.alpha * (fb_target - q[s, proposal])
-        q[s, a] += prm.alpha * (target - q[s, a])
-        # records of the episode so far
-        total += r
-        n_steps += 1
-        n_shield += blocked_by == 1
-        n_ff += blocked_by == 2
-        n_infeasible += infeasible
-        n_explore += explored
-        w_row += d_row
-        w_col += d_col
-        if adaptive:
-            v_fill, v_head, looping = ae.push(
-                visit_buffer, visit_counts, v_fill, v_head, looping, s2, prm.n_loop
-            )
-            epsilon = ae.adapted_epsilon(looping, prm.epsilon_adapt)
-        t_robot += 1
-        t_episode += 1
-        s = s2
-        due = armed and since >= prm.n_dataset and fill > 0  # (timer: a sample to train on)
-        ended = terminated or t_episode >= prm.max_episode_steps
-        if due or ended:  # flush the episode's records
-            ep.reward[lane, e] += total
-            ep.steps[lane, e] += n_steps
-            ep.shield_blocks[lane, e] += n_shield
-            ep.ff_blocks[lane, e] += n_ff
-            ep.infeasible[lane, e] += n_infeasible
-            ep.width_sum[lane, e, 0] += w_row
-            ep.width_sum[lane, e, 1] += w_col
-            ep.explorations[lane, e] += n_explore
-            total, n_steps, n_shield, n_ff, n_infeasible, w_row, w_col = 0.0, 0, 0, 0, 0, 0, 0
-            n_explore = 0
-        if due:
-            ep.retrainings[lane, e] += 1  # in the episode where it falls due
-        if ended:
-            ep.outcome[lane, e] = (GOAL if f & FLAG_GOAL else HOLE) if terminated else TIMEOUT
-            if f & FLAG_HOLE:  # where the unsafe state comes from (agents.attribution)
-                ep.unsafe_cause[lane, e] = unsafe_cause(
-                    explored, shield and not unchecked, (shield_ok & ff_ok) >> a & 1
-                )
-            e += 1
-            t_episode, s = 0, 0  # the next episode starts at (0, 0)
-            if episode_buffer:  # exploration.buffer=episode
-                epsilon = 0.0
-                v_fill, v_head, looping = ae.clear(visit_buffer, visit_counts, v_fill)
-        if due:
-            paused = 1
-            break
-    rt.pos[lane], rt.t_episode[lane], rt.episode[lane], rt.t_robot[lane] = s, t_episode, e, t_robot
-    rt.epsilon[lane], rt.armed[lane], rt.since_mismatch[lane] = epsilon, armed, since
-    rt.sample_head[lane], rt.sample_fill[lane] = head, fill
-    rt.ff_version[lane], rt.rng[lane], rt.widths[lane] = version, own_rng[0], own_widths
-    rt.visit_fill[lane], rt.visit_head[lane], rt.visit_looping[lane] = v_fill, v_head, looping
-    rt.trace_fill[lane] = n_traced
-    rt.due[lane] = paused == 1
-    return paused
+    The loop is compiled twice (:func:`_compile_runtime_lane`): for the default readings, and
+    for any (:func:`reads_switches`), which compiles on first use."""
+    steps = runtime_steps_switched if reads_switches(prm) else runtime_steps_defaults
+    return steps(next_state, reward, flags, moved, tabs, slips, prm, rt, ep)
 
 
 class PretrainingState(NamedTuple):
