@@ -41,9 +41,10 @@ def test_the_warmups_job_is_a_valid_config_of_a_few_episodes(make_cfg):
 
 @pytest.mark.slow
 def test_after_the_warmup_a_job_compiles_nothing(tmp_path):
-    """On an empty Numba cache the warm-up compiles both halves; a job of both curricula (the
-    small lake: the same types as the paper's) then loads every loop from the cache and saves
-    none (Numba's NUMBA_DEBUG_CACHE says which)."""
+    """On an empty Numba cache the warm-up compiles every part; a job of each curriculum (the
+    small lake: the same types as the paper's), one of them with a reading off its default (the
+    other runtime loop), then loads every loop from the cache and saves none (Numba's
+    NUMBA_DEBUG_CACHE says which)."""
     assert _run(["-c", COLD], tmp_path).stdout.strip() == "True"
     _run(["-m", "ffrepro.warmup"], tmp_path)
     assert _run(["-c", COLD], tmp_path).stdout.strip() == "False"
@@ -55,8 +56,8 @@ def test_after_the_warmup_a_job_compiles_nothing(tmp_path):
     assert clone.stdout.split() == ["True", str(elsewhere / "ffrepro" / "__init__.py")]
     job = ["-m", "ffrepro", "experiment=smoke", "tests=1", "report.fig9_episodes_per_period=5",
            f"paths.store={tmp_path / 'store'}"]  # fmt: skip
-    for curriculum in ("on", "off"):
-        out = _run([*job, f"curriculum={curriculum}"], tmp_path, NUMBA_DEBUG_CACHE="1")
+    for overrides in (["curriculum=on"], ["curriculum=off", "model.keep_cut_short=true"]):
+        out = _run([*job, *overrides], tmp_path, NUMBA_DEBUG_CACHE="1")
         saved = [line for line in out.stdout.splitlines() if "[cache] data saved" in line]
         loaded = [line for line in out.stdout.splitlines() if "[cache] data loaded" in line]
         assert not saved, saved
