@@ -2,7 +2,10 @@
 documented lists (ffrepro.context), every key conf/ declares is decided, the study's factors
 change the keys they should, and the code version reads only the code the results depend on."""
 
+import os
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -105,3 +108,22 @@ def test_the_code_version_leaves_out_benchmarks_wrapper_and_plots(tmp_path):
     with open(copy / "agents/fear_field.py", "a") as handle:
         handle.write("\n# an edit\n")
     assert ffrepro.source_hash(copy) != ffrepro.source_hash()
+
+
+def test_an_edit_while_a_process_runs_does_not_change_its_code_version(tmp_path):
+    """A process runs the code it imported: a sweep's later jobs key their results by it, not by
+    an edit made meanwhile (a store entry keyed by the edited code would hold the old code's
+    numbers). A package named explicitly is hashed as it is now."""
+    copy = tmp_path / "ffrepro"
+    shutil.copytree(Path(ffrepro.__file__).parent, copy, symlinks=True,
+                    ignore=shutil.ignore_patterns("__pycache__"))  # fmt: skip
+    probe = (
+        "import ffrepro, pathlib; before = ffrepro.source_hash(); "
+        "open(pathlib.Path(ffrepro.__file__).parent / 'agents/fear_field.py', 'a').write('#'); "
+        "print(ffrepro.source_hash() == before, "
+        "ffrepro.source_hash(pathlib.Path(ffrepro.__file__).parent) == before)"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"} | {"PYTHONPATH": str(tmp_path)}
+    out = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True,
+                         check=True)  # fmt: skip
+    assert out.stdout.split() == ["True", "False"]

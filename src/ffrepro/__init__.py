@@ -1,5 +1,6 @@
 """ffrepro: a reproduction of the Fear Field framework for shielded RL in time-varying worlds."""
 
+import functools
 import hashlib
 import os
 from pathlib import Path
@@ -24,9 +25,13 @@ MODEL_CODE = ("envs", "agents", "kernels", "drivers", "rng.py")
 NOT_MODEL_CODE = ("envs/gym_env.py",)
 
 
-def source_hash(root: Path = Path(__file__).parent) -> str:
+def source_hash(root: Path | None = None) -> str:
     """A hash of the package's model code (:data:`MODEL_CODE`): the code version of caches and
-    results. ``root``: the package's folder."""
+    results. ``root``: a package's folder, hashed as it is now; by default this package's,
+    hashed once per process. A process runs the code it imported, so an edit made while a sweep
+    runs must not re-key the results of its later jobs: they hold the imported code's numbers."""
+    if root is None:
+        return _own_source_hash()
     digest = hashlib.sha256()
     for part in MODEL_CODE:
         paths = [root / part] if part.endswith(".py") else sorted((root / part).rglob("*.py"))
@@ -34,6 +39,11 @@ def source_hash(root: Path = Path(__file__).parent) -> str:
             if path.relative_to(root).as_posix() not in NOT_MODEL_CODE:
                 digest.update(path.read_bytes())
     return digest.hexdigest()[:16]
+
+
+@functools.cache
+def _own_source_hash() -> str:
+    return source_hash(Path(__file__).parent)
 
 
 def use_versioned_numba_cache() -> None:

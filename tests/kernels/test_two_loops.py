@@ -52,9 +52,9 @@ def test_every_switch_the_loop_reads_is_one_of_the_loop_switches():
     assert switches == set(kernel.LOOP_SWITCHES)
 
 
-def test_at_the_defaults_the_switched_loop_gives_what_the_default_loop_gives(make_cfg,
-                                                                           monkeypatch):
-    """Every variant, retrainings, slips that change: every record and the Q-tables agree."""
+def test_at_the_defaults_both_loops_give_the_same_numbers(make_cfg, monkeypatch):
+    """The switched loop run at the defaults gives every record and Q-table of the default loop
+    (every variant, retrainings, slips that change)."""
     cfg = make_cfg(
         "curriculum=on", "curriculum.n_e=3", "curriculum.tasks=30", "curriculum.episodes_after=20",
         "model.epochs=3", "model.given_model_samples=60", "model.n_dataset=40",

@@ -391,7 +391,10 @@ _runtime_lane_switched = _compile_runtime_lane(switched=True)
 
 
 def _compile_runtime_steps(switched: bool):
-    """:func:`runtime_steps` over the lanes of :func:`_compile_runtime_lane` ``(switched)``."""
+    """:func:`runtime_steps` over the lanes of :func:`_compile_runtime_lane` ``(switched)``. It
+    names the lane loop as a global: Numba's cache key pickles a closure's variables, and a
+    compiled function pickles differently in each process, so a closure over it never hits the
+    cache."""
 
     @nb.njit(cache=True, parallel=True)
     def steps(next_state, reward, flags, moved, tabs, slips, prm, rt, ep):
@@ -428,7 +431,7 @@ def runtime_steps(next_state, reward, flags, moved, tabs, slips, prm, rt, ep):
     paused.
 
     The loop is compiled twice (:func:`_compile_runtime_lane`): for the default readings, and
-    for any (:func:`reads_switches`), which compiles on first use."""
+    for any (:func:`reads_switches`); :mod:`ffrepro.warmup` compiles both."""
     steps = runtime_steps_switched if reads_switches(prm) else runtime_steps_defaults
     return steps(next_state, reward, flags, moved, tabs, slips, prm, rt, ep)
 
