@@ -113,17 +113,21 @@ def test_the_code_version_leaves_out_benchmarks_wrapper_and_plots(tmp_path):
 def test_an_edit_while_a_process_runs_does_not_change_its_code_version(tmp_path):
     """A process runs the code it imported: a sweep's later jobs key their results by it, not by
     an edit made meanwhile (a store entry keyed by the edited code would hold the old code's
-    numbers). A package named explicitly is hashed as it is now."""
+    numbers). The version is fixed when the compiled code is imported, as a fork server does
+    before its workers' first jobs, whatever NUMBA_CACHE_DIR says. A package named explicitly is
+    hashed as it is now."""
     copy = tmp_path / "ffrepro"
     shutil.copytree(Path(ffrepro.__file__).parent, copy, symlinks=True,
                     ignore=shutil.ignore_patterns("__pycache__"))  # fmt: skip
     probe = (
-        "import ffrepro, pathlib; before = ffrepro.source_hash(); "
-        "open(pathlib.Path(ffrepro.__file__).parent / 'agents/fear_field.py', 'a').write('#'); "
-        "print(ffrepro.source_hash() == before, "
-        "ffrepro.source_hash(pathlib.Path(ffrepro.__file__).parent) == before)"
+        "import ffrepro, pathlib; root = pathlib.Path(ffrepro.__file__).parent; "
+        "before = ffrepro.source_hash(root); import ffrepro.kernels; "
+        "open(root / 'agents/fear_field.py', 'a').write('#'); "
+        "print(ffrepro.__file__, ffrepro.source_hash() == before, "
+        "ffrepro.source_hash(root) == before)"
     )
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"} | {"PYTHONPATH": str(tmp_path)}
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    env |= {"PYTHONPATH": str(tmp_path), "NUMBA_CACHE_DIR": str(tmp_path / "numba")}
     out = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True,
                          check=True)  # fmt: skip
-    assert out.stdout.split() == ["True", "False"]
+    assert out.stdout.split() == [str(copy / "__init__.py"), "True", "False"]

@@ -41,7 +41,7 @@ def test_the_warmups_job_is_a_valid_config_of_a_few_episodes(make_cfg):
 
 @pytest.mark.slow
 def test_after_the_warmup_a_job_compiles_nothing(tmp_path):
-    """On an empty Numba cache the warm-up compiles every part; a job of each curriculum (the
+    """On an empty Numba cache the warm-up compiles both halves; a job of each curriculum (the
     small lake: the same types as the paper's), one of them with a reading off its default (the
     other runtime loop), then loads every loop from the cache and saves none (Numba's
     NUMBA_DEBUG_CACHE says which)."""
@@ -56,10 +56,12 @@ def test_after_the_warmup_a_job_compiles_nothing(tmp_path):
     assert clone.stdout.split() == ["True", str(elsewhere / "ffrepro" / "__init__.py")]
     job = ["-m", "ffrepro", "experiment=smoke", "tests=1", "report.fig9_episodes_per_period=5",
            f"paths.store={tmp_path / 'store'}"]  # fmt: skip
-    for overrides in (["curriculum=on"], ["curriculum=off", "model.keep_cut_short=true"]):
+    runs = [(["curriculum=on"], "steps_defaults"),
+            (["curriculum=off", "model.keep_cut_short=true"], "steps_switched")]  # fmt: skip
+    for overrides, loop in runs:
         out = _run([*job, *overrides], tmp_path, NUMBA_DEBUG_CACHE="1")
         saved = [line for line in out.stdout.splitlines() if "[cache] data saved" in line]
         loaded = [line for line in out.stdout.splitlines() if "[cache] data loaded" in line]
         assert not saved, saved
-        assert any("runtime_steps" in line for line in loaded)
+        assert any(f"runtime_steps.locals.{loop}-" in line for line in loaded), loop
         assert any("pretrain_steps" in line for line in loaded)

@@ -51,12 +51,14 @@ def use_versioned_numba_cache() -> None:
     modules, so an edit to a rule would leave stale machine code behind: ffrepro's compiled code is
     cached in one folder per code version. Called by the parts that compile (envs, agents, kernels,
     rng) before they define anything; it sets Numba's own setting, not the environment, and leaves a
-    user's NUMBA_CACHE_DIR alone."""
+    user's NUMBA_CACHE_DIR alone. It also fixes this process's code version (:func:`source_hash`)
+    at import, before a fork server forks the workers that run a sweep's jobs."""
+    version = source_hash()
     if "NUMBA_CACHE_DIR" not in os.environ:
         import numba
 
         cache_home = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache"))
-        numba.config.CACHE_DIR = str(cache_home / "ffrepro" / "numba" / source_hash())
+        numba.config.CACHE_DIR = str(cache_home / "ffrepro" / "numba" / version)
 
 
 # ${ffrepro.fresh:...} in conf/config.yaml and ${ffrepro.with_cl:...} in a calibration's reading:

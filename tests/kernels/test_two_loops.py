@@ -52,6 +52,15 @@ def test_every_switch_the_loop_reads_is_one_of_the_loop_switches():
     assert switches == set(kernel.LOOP_SWITCHES)
 
 
+def test_the_two_loops_are_filed_apart_in_numbas_cache():
+    """Filed together, two processes compiling both at once could leave one loop's key on the
+    other's machine code (kernels.agent._named)."""
+    pairs = [(kernel.runtime_steps_defaults, kernel.runtime_steps_switched),
+             (kernel._runtime_lane_defaults, kernel._runtime_lane_switched)]  # fmt: skip
+    for defaults, switched in pairs:
+        assert defaults._cache._cache_file._index_path != switched._cache._cache_file._index_path
+
+
 def test_at_the_defaults_both_loops_give_the_same_numbers(make_cfg, monkeypatch):
     """The switched loop run at the defaults gives every record and Q-table of the default loop
     (every variant, retrainings, slips that change)."""
@@ -74,8 +83,15 @@ def test_at_the_defaults_both_loops_give_the_same_numbers(make_cfg, monkeypatch)
         return adapt(world, pre, variants, slips, prm, cfg.model, cfg.exploration.k_b, seeds)
 
     default = run()
-    monkeypatch.setattr(kernel, "runtime_steps_defaults", kernel.runtime_steps_switched)
+    calls = []
+
+    def switched_loop(*args):
+        calls.append(1)
+        return kernel.runtime_steps_switched(*args)
+
+    monkeypatch.setattr(kernel, "runtime_steps_defaults", switched_loop)
     switched = run()
+    assert calls  # (it ran)
     ep = default.episodes
     assert ep.retrainings.sum() > 0 and ep.ff_blocks.sum() > 0 and ep.explorations.sum() > 0
     for name, x, y in zip(ep._fields, ep, switched.episodes, strict=True):

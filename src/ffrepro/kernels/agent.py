@@ -202,13 +202,20 @@ LOOP_SWITCHES = ("runtime_epsilon", "explore_check", "width_rule", "runtime_buff
                  "retrain_timer", "keep_cut_short")  # fmt: skip
 
 
+def _named(function, switched: bool):
+    """``function`` named for its readings: Numba files its cache by a function's name and line,
+    and two loops filed together share one index, which two processes compiling them at once
+    (the warm-up's parts) could each rewrite, leaving one loop's key on the other's code."""
+    function.__qualname__ += "_switched" if switched else "_defaults"
+    return function
+
+
 def _compile_runtime_lane(switched: bool):
     """The loop of one runtime lane, for any readings of :data:`LOOP_SWITCHES` (``switched``) or
     for their defaults only. Numba takes ``switched`` as a constant and drops the branch not taken,
     so the default loop carries none of the switches' code: with it, the runtime loops measured
-    4-9% slower (issue 20's A/B, docs/speed.md)."""
+    4-10% slower (issue 20's A/B, docs/speed.md). Each has a name of its own (:func:`_named`)."""
 
-    @nb.njit(cache=True)
     def _runtime_lane(next_state, reward, flags, moved, tabs, slips, prm, rt, ep, lane):
         """One lane of :func:`runtime_steps`; returns 1 if it is paused for retraining.
 
@@ -383,7 +390,7 @@ def _compile_runtime_lane(switched: bool):
         rt.due[lane] = paused == 1
         return paused
 
-    return _runtime_lane
+    return nb.njit(cache=True)(_named(_runtime_lane, switched))
 
 
 _runtime_lane_defaults = _compile_runtime_lane(switched=False)
@@ -396,7 +403,6 @@ def _compile_runtime_steps(switched: bool):
     compiled function pickles differently in each process, so a closure over it never hits the
     cache."""
 
-    @nb.njit(cache=True, parallel=True)
     def steps(next_state, reward, flags, moved, tabs, slips, prm, rt, ep):
         n_lanes = rt.q.shape[0]
         paused = 0
@@ -411,7 +417,7 @@ def _compile_runtime_steps(switched: bool):
                 )
         return paused
 
-    return steps
+    return nb.njit(cache=True, parallel=True)(_named(steps, switched))
 
 
 runtime_steps_defaults = _compile_runtime_steps(switched=False)

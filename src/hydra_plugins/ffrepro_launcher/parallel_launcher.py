@@ -18,8 +18,8 @@ outlive a killed sweep). Here the sweep's main process owns its workers:
   with 1 and builds no report.
 - A job that exits (an invalid config, a missing input: ffrepro's one-line exits) stops the
   sweep with its exit code, as under the basic launcher.
-- On a cold Numba cache each worker first compiles one part of the compiled code
-  (:mod:`ffrepro.warmup`), so that the parts compile at the same time instead of each worker
+- On a cold Numba cache each worker first compiles one half of the compiled code
+  (:mod:`ffrepro.warmup`), so that the halves compile at the same time instead of each worker
   compiling everything. Each worker asks the cache itself, off the main process's path.
 
 When a worker finds no job left, its core is free for the sweep's end: the main process then
@@ -93,7 +93,7 @@ class ParallelLauncher(Launcher):
             (self.hydra_context, self.config, self.task_function, Singleton.get_state())
         )
         size = min(n_jobs, len(jobs))
-        from ffrepro.warmup import PARTS  # on a cold cache each worker compiles a part first
+        from ffrepro.warmup import PARTS  # on a cold cache each worker compiles one half first
 
         pool = _Pool(size, context, self.config, PARTS if size > 1 else ())
         try:
