@@ -6,5 +6,5 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 python -m pip install --quiet --disable-pip-version-check -c constraints.txt -e .
-python -m ffrepro.warmup  # compile ahead, its parts at once (nothing to do on a warm cache)
+python -m ffrepro.warmup  # compile ahead, both halves at once (nothing to do on a warm cache)
 python -m ffrepro -m agent=all curriculum=on,off "$@"
