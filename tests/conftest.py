@@ -24,6 +24,13 @@ os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")  # as the CLI sets it 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 
 
+def pytest_collection_modifyitems(items):
+    """The slow tests first, each file's in its order: pytest-xdist's workers then share the long
+    ones from the start and the short ones fill in at the end. In file order the warm-up's cold
+    compile (tests/test_warmup.py, about 2 minutes) came last, and one worker ran it alone."""
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
+
+
 @pytest.fixture(scope="module")
 def mlflow_server(tmp_path_factory):
     """``(uri, artifacts folder)`` of an ``mlflow server`` on 127.0.0.1 (a free port), a team's
