@@ -27,7 +27,8 @@ CONF = Path(__file__).resolve().parents[1] / "conf"
 def pytest_collection_modifyitems(items):
     """The slow tests first, each file's in its order: pytest-xdist's workers then share the long
     ones from the start and the short ones fill in at the end. In file order the warm-up's cold
-    compile (tests/test_warmup.py, about 2 minutes) came last, and one worker ran it alone."""
+    compile (tests/test_warmup.py, about 2 minutes) came among the last, where one worker
+    could be left running it alone (.ci/run: 939 s at a765b82, 789 s with this and worksteal)."""
     items.sort(key=lambda item: item.get_closest_marker("slow") is None)
 
 
